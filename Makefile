@@ -1,0 +1,64 @@
+# The two commands of the README: `make demo` and `make test`.
+# Both create .venv if absent, install the CPU build of torch first (a bare torch
+# requirement can pull a multi-GB CUDA build), then the package with its extras.
+PYTHON ?= python3
+VENV ?= .venv
+TORCH_VERSION ?= 2.13.0
+PY := $(VENV)/bin/python
+PIP := $(PY) -m pip
+STAMP := $(VENV)/.iw-installed
+PYTEST_ARGS ?=
+
+.PHONY: demo test test-fast lint setup sysdeps models demos bench clean
+
+setup: $(STAMP)
+
+# Debian's libusb-1.0-0 is needed by open3d; installed here when run as root.
+sysdeps:
+	@if ! ldconfig -p 2>/dev/null | grep -q 'libusb-1.0.so.0'; then \
+	  if [ "$$(id -u)" = "0" ] && command -v apt-get >/dev/null; then \
+	    echo "installing libusb-1.0-0 (needed by open3d)"; \
+	    (apt-get install -y -qq libusb-1.0-0 >/dev/null 2>&1 || \
+	     (apt-get update -qq >/dev/null && apt-get install -y -qq libusb-1.0-0 >/dev/null)); \
+	  else \
+	    echo "warning: libusb-1.0 not found; install Debian/Ubuntu's libusb-1.0-0 (open3d needs it)"; \
+	  fi; \
+	fi
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory sysdeps
+	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PIP) install -q --upgrade pip
+	$(PY) -c "import torch" 2>/dev/null || $(PIP) install -q "torch==$(TORCH_VERSION)"
+	$(PIP) install -q -e ".[all,dev]"
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/iw process example --rrd out/example.rrd --mcap out/example.mcap --annotations out/example.jsonl --export-meshes out/meshes
+	@echo "open the results with:  $(VENV)/bin/rerun out/example.rrd"
+
+# pytest exits 5 when it collected no tests: that is a failure too.
+test: $(STAMP)
+	@$(VENV)/bin/pytest $(PYTEST_ARGS); rc=$$?; \
+	  if [ $$rc -eq 5 ]; then echo "make test: pytest collected no tests" >&2; exit 1; fi; exit $$rc
+
+test-fast: $(STAMP)
+	$(VENV)/bin/pytest -m "not slow" $(PYTEST_ARGS)
+
+lint: $(STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
+
+# Rebuild the shipped category models and grasp demos from procedural shapes.
+models: $(STAMP)
+	$(PY) -m warp.build_models
+
+demos: $(STAMP)
+	$(PY) -m warp.build_demos
+
+bench: $(STAMP)
+	$(PY) benchmarks/warp_bench.py
+	$(PY) benchmarks/pipeline_bench.py
+
+clean:
+	rm -rf out .pytest_cache

@@ -1,0 +1,1 @@
+"""Stage orchestration, point-cloud extraction, sinks and the `iw` command line."""

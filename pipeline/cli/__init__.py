@@ -1,0 +1,99 @@
+"""The `iw` command line: one typer app, one sub-module per verb.
+
+Verb modules import their heavy dependencies inside the commands so that
+`iw --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+import typer
+
+from pipeline.cli import demo_cmd, process_cmd, record_cmd, warp_cmd
+
+app = typer.Typer(
+    name="iw",
+    help=(
+        "Interaction Warping: recorded RGB-D logs in; object meshes, poses, grasps and "
+        "placements out.\n\nData flow: `iw record` makes recordings, `iw info` inspects "
+        "them, `iw warp` learns and fits category models, `iw demo` records "
+        "demonstrations, `iw process` runs the whole pipeline."
+    ),
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+
+
+@app.callback()
+def _root() -> None:
+    """Interaction Warping: recorded RGB-D logs in; meshes, poses, grasps out."""
+
+
+@app.command()
+def version() -> None:
+    """Print the installed version of iw."""
+    from importlib.metadata import version as dist_version
+
+    typer.echo(dist_version("iw-perception"))
+
+
+warp_cmd.register(app)
+record_cmd.register(app)
+process_cmd.register(app)
+demo_cmd.register(app)
+
+
+def user_error_types() -> tuple[type[BaseException], ...]:
+    """Exceptions that mean bad input: printed as one line with exit code 2."""
+    from detectors.base import DetectorError
+    from pipeline.errors import PipelineError
+    from recordings.errors import RecordingError
+    from warp.errors import WarpError
+
+    return (
+        WarpError,
+        RecordingError,
+        DetectorError,
+        PipelineError,
+        FileNotFoundError,
+        PermissionError,
+        IsADirectoryError,
+        NotADirectoryError,
+    )
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point. Set IW_DEBUG=1 to see tracebacks of user errors."""
+    try:
+        app(args=argv, standalone_mode=False)
+    except user_error_types() as exc:
+        if os.environ.get("IW_DEBUG"):
+            raise
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        if isinstance(exc, OSError) and exc.filename and str(exc.filename) not in msg:
+            msg = f"{exc.filename}: {msg}"
+        print(f"iw: error: {msg}", file=sys.stderr)
+        return 2
+    except typer.Exit as exc:
+        return int(exc.exit_code or 0)
+    except typer.Abort:
+        print("iw: aborted", file=sys.stderr)
+        return 130
+    except KeyboardInterrupt:
+        print("iw: interrupted", file=sys.stderr)
+        return 130
+    except typer.TyperException as exc:  # usage errors surface here in non-standalone mode
+        show = getattr(exc, "show", None)
+        if show is not None:
+            show()
+        else:
+            print(f"iw: error: {exc}", file=sys.stderr)
+        return int(getattr(exc, "exit_code", 2) or 2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,56 @@
+"""Values the pipeline hands to its sinks: one `FrameResult` per processed frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from recordings.frame import Frame
+from warp.results import Grasp, Placement, ShapeFit
+
+
+@dataclass(frozen=True)
+class TablePlane:
+    """Support plane `normal . x + offset = 0`, normal pointing up (away from the table).
+
+    `inliers` (M, 3) float32 world-frame points on the plane (for drawing a patch).
+    """
+
+    normal: np.ndarray  # (3,) float64, unit
+    offset: float
+    inliers: np.ndarray | None = None
+
+    def distance(self, points: np.ndarray) -> np.ndarray:
+        """Signed height of world points above the plane, metres."""
+        return np.asarray(points, dtype=np.float64) @ self.normal + self.offset
+
+
+@dataclass(frozen=True)
+class ObjectResult:
+    """Everything the pipeline learned about one object in one frame (world frame)."""
+
+    id: str
+    label: str
+    score: float
+    box_xyxy: np.ndarray  # (4,) float32
+    mask: np.ndarray | None  # HxW bool
+    cloud_raw: np.ndarray | None  # (N, 3) float32, before cleaning
+    cloud: np.ndarray | None  # (M, 3) float32, after cleaning
+    fit: ShapeFit | None = None
+    status: str = "ok"  # "ok" | "rejected" | "failed"
+    reason: str | None = None
+    mesh_path: str | None = None
+    grasps: tuple[Grasp, ...] = ()
+    prompt: str | None = None
+
+
+@dataclass(frozen=True)
+class FrameResult:
+    """One processed frame: the input, the table, the objects, placements, stage timings."""
+
+    frame: Frame
+    table: TablePlane | None
+    objects: tuple[ObjectResult, ...]
+    placements: tuple[Placement, ...] = ()
+    timings: dict[str, float] = field(default_factory=dict)
