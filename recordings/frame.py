@@ -40,6 +40,9 @@ class Frame:
     index: int = 0
     source: str = ""
     ground_truth: GroundTruth | None = None
+    # Other cameras' frames at the same time step (multi-camera logs), each with its
+    # own K and T_world_camera; empty for single-camera logs.
+    views: tuple[Frame, ...] = ()
     extras: dict = field(default_factory=dict, compare=False)
 
     @property
