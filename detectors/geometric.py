@@ -1,0 +1,239 @@
+"""The default detector, no weights: objects are what stands on the table.
+
+RANSAC table plane → DBSCAN clusters of the points above it (inside the table's outline)
+→ each cluster projected back to an image mask → a label: a cheap size/shape test
+shortlists categories, the shortlisted category models are fitted (warp's public API)
+and the lowest cost wins; `unknown` when even that cost is above a threshold.
+
+Options (`DetectorConfig.options`, strings): `shortlist` (models fitted per cluster,
+default 2), `unknown_cost` (default 0.012), `fit` (`"0"` labels by size/shape only),
+`preset` (fit preset, default `default`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
+
+import numpy as np
+from scipy.spatial import Delaunay, cKDTree
+
+from detectors.base import Detection, DetectorConfig, DetectorError, boxes_from_masks
+from pipeline.clouds import (
+    CloudConfig,
+    clean_object_cloud,
+    dbscan_labels,
+    transform_points,
+    voxel_downsample,
+)
+from pipeline.table import TableConfig, find_table, plane_frame, scene_cloud
+from pipeline.types import TablePlane
+from recordings.frame import Frame
+from warp.results import ShapeFit
+
+
+@dataclass(frozen=True)
+class GeometricDetection(Detection):
+    """A detection that also carries the fit that chose its label (reused by the fit stage)."""
+
+    fit: ShapeFit | None = None
+
+
+@dataclass(frozen=True)
+class ClusterParams:
+    """How clusters above the table are found (metres)."""
+
+    min_height: float = 0.008  # above the plane
+    max_height: float = 0.45
+    voxel: float = 0.005
+    eps: float = 0.015
+    min_points: int = 10
+    min_cluster_points: int = 40  # after voxels
+    max_base_height: float = 0.05  # a cluster's lowest point must be this close to the table
+    max_extent: float = 0.45
+    hull_margin: float = 0.0  # clusters must stand inside the table inliers' 2-D hull
+
+
+@dataclass(frozen=True)
+class Cluster:
+    """Points of one object candidate: world cloud, image mask, table-frame size."""
+
+    points: np.ndarray  # (N, 3) float32 world frame, all pixels of the cluster
+    mask: np.ndarray  # HxW bool in the frame's own image
+    height: float
+    extents: tuple[float, float]  # horizontal, largest first
+
+
+# Plausible sizes (metres) per category: height range, largest horizontal extent
+# range, height / width range. Ranges are wide on purpose: the test only shortlists.
+SIZE_PRIORS: Mapping[str, tuple[tuple[float, float], ...]] = MappingProxyType(
+    {
+        "mug": ((0.05, 0.17), (0.05, 0.19), (0.5, 2.2)),
+        "cup": ((0.05, 0.17), (0.04, 0.13), (0.6, 2.5)),
+        "bowl": ((0.025, 0.13), (0.08, 0.35), (0.1, 0.8)),
+        "bottle": ((0.08, 0.40), (0.03, 0.14), (1.3, 8.0)),
+        "box": ((0.02, 0.35), (0.04, 0.42), (0.1, 3.0)),
+        "tree": ((0.18, 0.50), (0.05, 0.40), (0.8, 6.0)),
+    }
+)
+
+
+def shortlist(categories: tuple[str, ...], height: float, width: float, k: int) -> list[str]:
+    """Up to `k` categories whose size priors fit best (log-space misfit, smallest first)."""
+
+    def miss(value: float, lo: float, hi: float) -> float:
+        value = max(value, 1e-4)
+        return max(0.0, np.log(lo / value), np.log(value / hi))
+
+    scored = []
+    for i, cat in enumerate(categories):
+        if cat not in SIZE_PRIORS:
+            scored.append((0.5, i, cat))  # no prior: neither favoured nor excluded
+            continue
+        (h0, h1), (w0, w1), (r0, r1) = SIZE_PRIORS[cat]
+        m = miss(height, h0, h1) + miss(width, w0, w1) + miss(height / max(width, 1e-4), r0, r1)
+        scored.append((m, i, cat))
+    scored.sort()
+    return [c for _, _, c in scored[: max(1, k)]]
+
+
+def find_clusters(
+    frame: Frame,
+    table: TablePlane,
+    params: ClusterParams = ClusterParams(),
+    cloud: CloudConfig = CloudConfig(),
+) -> list[Cluster]:
+    """Object candidates standing on `table`, seen by the frame's own camera."""
+    scene = scene_cloud(_single_view(frame), min_depth=cloud.min_depth, max_depth=cloud.max_depth)
+    pts, pix = scene.points, scene.pixel
+    h = table.distance(pts)
+    keep = (h > params.min_height) & (h < params.max_height)
+    T_table_world = np.linalg.inv(plane_frame(table))
+    if table.inliers is not None and len(table.inliers) >= 3:
+        hull = Delaunay(transform_points(T_table_world, table.inliers)[:, :2])
+        inside = np.zeros(len(pts), dtype=bool)
+        idx = np.nonzero(keep)[0]
+        xy = transform_points(T_table_world, pts[idx])[:, :2]
+        inside[idx] = hull.find_simplex(xy) >= 0
+        keep &= inside
+    pts, pix = pts[keep], pix[keep]
+    if len(pts) < params.min_cluster_points:
+        return []
+    sparse = voxel_downsample(pts, params.voxel)
+    labels = dbscan_labels(sparse, params.eps, params.min_points)
+    # Every above-table pixel joins the cluster of its nearest voxel point (within eps):
+    # the masks are then exactly the object's pixels, not a splat of projected points.
+    dist, nearest = cKDTree(sparse).query(pts, k=1)
+    pixel_label = np.where(dist <= params.eps, labels[nearest], -1)
+    H, W = frame.depth.shape
+    out = []
+    for lab in np.unique(labels[labels >= 0]):
+        n_sparse = int(np.sum(labels == lab))
+        if n_sparse < params.min_cluster_points:
+            continue
+        sel = pixel_label == lab
+        cp = pts[sel]
+        local = transform_points(T_table_world, cp)
+        height = float(np.percentile(local[:, 2], 99))
+        base = float(local[:, 2].min())
+        ext = _horizontal_extents(local[:, :2])
+        if base > params.max_base_height or height > params.max_height:
+            continue
+        if ext[0] > params.max_extent:
+            continue
+        mask = np.zeros(H * W, dtype=bool)
+        mask[pix[sel]] = True
+        out.append(Cluster(points=cp, mask=mask.reshape(H, W), height=height, extents=ext))
+    out.sort(key=lambda c: -len(c.points))
+    return out
+
+
+def _single_view(frame: Frame) -> Frame:
+    """The frame without its other cameras (masks live in this camera's image)."""
+    if not frame.views:
+        return frame
+    from dataclasses import replace
+
+    return replace(frame, views=())
+
+
+def _horizontal_extents(xy: np.ndarray) -> tuple[float, float]:
+    """Largest and smallest horizontal extent (2nd-98th percentile along PCA axes)."""
+    c = xy - xy.mean(axis=0)
+    if len(c) < 3:
+        return (0.0, 0.0)
+    _, _, vt = np.linalg.svd(c, full_matrices=False)
+    proj = c @ vt.T
+    lo, hi = np.percentile(proj, [2, 98], axis=0)
+    e = hi - lo
+    return (float(max(e)), float(min(e)))
+
+
+class GeometricDetector:
+    """Objects on the table from depth alone; labels by fitting category models."""
+
+    name = "geometric"
+
+    def __init__(self, config: DetectorConfig | None = None) -> None:
+        self.config = config or DetectorConfig()
+        opts = dict(self.config.options)
+        try:
+            self.shortlist_size = int(opts.get("shortlist", 2))
+            self.unknown_cost = float(opts.get("unknown_cost", 0.012))
+        except ValueError as exc:
+            raise DetectorError(f"geometric detector: bad option value: {exc}") from exc
+        self.use_fit = opts.get("fit", "1") not in ("0", "false", "no")
+        self.preset = opts.get("preset", "default")
+        self.params = ClusterParams()
+        self.cloud = CloudConfig()
+        self.table_config = TableConfig()
+        self._models: dict = {}  # category -> CategoryModel, loaded on first use (a cache)
+
+    def _model(self, category: str):
+        from warp.model import load_model
+
+        if category not in self._models:
+            self._models[category] = load_model(category)
+        return self._models[category]
+
+    def detect(self, frame: Frame, table: TablePlane | None = None) -> list[Detection]:
+        """Clusters on the table as labelled detections (empty when no table is found)."""
+        if table is None:
+            table = find_table(frame, config=self.table_config, seed=self.config.seed)
+        if table is None:
+            return []
+        clusters = find_clusters(frame, table, self.params, self.cloud)
+        camera = frame.world_from_camera()[:3, 3]
+        dets: list[Detection] = []
+        for k, cl in enumerate(clusters):
+            label, score, fit = self._label(cl, table, camera, seed=self.config.seed + k)
+            box = boxes_from_masks([cl.mask])[0]
+            dets.append(GeometricDetection(label, score, box, cl.mask, None, fit))
+        return dets
+
+    def _label(
+        self, cl: Cluster, table: TablePlane, camera: np.ndarray, *, seed: int
+    ) -> tuple[str, float, ShapeFit | None]:
+        """(label, score, winning fit) for one cluster."""
+        cats = shortlist(self.config.categories, cl.height, cl.extents[0], self.shortlist_size)
+        if not self.use_fit:
+            return cats[0], 0.5, None
+        from warp.fit import FitConfig, fit_shape
+
+        pts = clean_object_cloud(cl.points, table, self.cloud, seed=seed)
+        if len(pts) < self.cloud.min_points:
+            return "unknown", 0.0, None
+        cfg = FitConfig(
+            preset=self.preset,
+            upright=True,
+            up=np.asarray(table.normal, dtype=np.float64),
+            camera=np.asarray(camera, dtype=np.float64),
+            device=self.config.device,
+            seed=seed,
+        )
+        fits = [fit_shape(self._model(c), pts, cfg) for c in cats]
+        best = min(fits, key=lambda f: f.cost)
+        if not np.isfinite(best.cost) or best.cost > self.unknown_cost:
+            return "unknown", float(best.confidence), None
+        return best.category, float(best.confidence), best

@@ -1,0 +1,195 @@
+"""Run the stages over a recording: `process_recording(recording, config, sinks)`.
+
+Each frame goes through `pipeline.stages` in order; the `FrameResult` goes to every
+sink as soon as the frame is done, so a run that stops early (a truncated recording)
+keeps every output written so far. A progress bar runs on a terminal; the returned
+`RunSummary` counts frames, objects per label, rejected / failed fits and seconds per
+stage.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Protocol
+
+from pipeline.clouds import CloudConfig
+from pipeline.table import TableConfig
+
+
+@dataclass(frozen=True)
+class PipelineConfig:
+    """Everything a run needs besides the recording and the sinks.
+
+    `reject_below`: fits with a confidence below this are kept but marked `rejected`.
+    `grasp_demos_dir` / `place_demos_dir`: None means the shipped demos (grasp and
+    placement stages decide); `grasps=False` turns both off. `export_meshes_dir`:
+    write each accepted object's posed mesh there (world frame). `snap_to_table`:
+    an upright fit whose lowest point is within this of the table is moved onto it
+    (objects rest on tables; 0 disables). `fuse_views`: add the other cameras' points
+    to each object's cloud.
+    """
+
+    categories: tuple[str, ...] = ("mug", "bowl", "bottle", "box")
+    detector: str = "geometric"
+    detector_options: tuple[tuple[str, str], ...] = ()
+    model: str | None = None
+    sam_model: str | None = None
+    prompts: tuple[str, ...] = ()
+    device: str = "cpu"
+    seed: int = 0
+    reject_below: float = 0.3
+    fit_preset: str = "default"
+    grasps: bool = True
+    grasp_demos_dir: Path | None = None
+    place_demos_dir: Path | None = None
+    export_meshes_dir: Path | None = None
+    snap_to_table: float = 0.03
+    fuse_views: bool = True
+    cloud: CloudConfig = field(default_factory=CloudConfig)
+    table: TableConfig = field(default_factory=TableConfig)
+
+
+class FrameSink(Protocol):
+    """What `process_recording` needs of a sink (see `pipeline.sinks.Sink`)."""
+
+    def log_frame(self, result) -> None: ...
+
+
+@dataclass(frozen=True)
+class RunSummary:
+    """What a run did. `error` is set when the recording ended with an error (truncation):
+    every frame before it was processed and written."""
+
+    frames: int
+    objects: int
+    labels: dict[str, int]
+    ok: int
+    rejected: int
+    failed: int
+    frames_without_table: int
+    stage_seconds: dict[str, float]
+    frame_seconds: tuple[float, ...]
+    seconds: float
+    error: str | None = None
+    failures: tuple[str, ...] = ()  # "frame N object ID: reason", first few
+
+    def format(self) -> str:
+        """A short human-readable summary (several lines)."""
+        labels = ", ".join(f"{k} {v}" for k, v in sorted(self.labels.items())) or "none"
+        per_frame = self.seconds / self.frames if self.frames else 0.0
+        stages = ", ".join(f"{k} {v:.2f}s" for k, v in self.stage_seconds.items())
+        lines = [
+            f"frames: {self.frames} ({per_frame:.2f} s/frame, {self.seconds:.1f} s total)",
+            f"objects: {self.objects} ({labels})",
+            f"fits: {self.ok} ok, {self.rejected} rejected, {self.failed} failed",
+            f"seconds per stage: {stages or 'none'}",
+        ]
+        if self.frames_without_table:
+            lines.append(f"frames without a table plane: {self.frames_without_table}")
+        lines += [f"  {f}" for f in self.failures]
+        if self.error:
+            lines.append(f"stopped early: {self.error}")
+        return "\n".join(lines)
+
+
+def _frame_total(recording) -> int | None:
+    """The recording's frame count when it can tell (for the progress bar)."""
+    try:
+        n = recording.info().frame_count
+    except Exception:  # a recording need not know its length up front
+        return None
+    return int(n) if n else None
+
+
+def process_recording(
+    recording: Iterable,
+    config: PipelineConfig = PipelineConfig(),
+    sinks: Sequence[FrameSink] = (),
+    *,
+    quiet: bool = False,
+    stages: Sequence | None = None,
+) -> RunSummary:
+    """Run every stage on every frame of `recording` and hand the results to `sinks`.
+
+    A `RecordingError` raised by the recording (truncated or corrupt file) ends the run
+    with `RunSummary.error` set; other exceptions propagate. The caller owns (closes)
+    the sinks. `stages` overrides `pipeline.stages.build_stages(config)`.
+    """
+    from tqdm import tqdm
+
+    from pipeline.stages import FrameState, build_stages
+    from recordings.errors import RecordingError
+
+    if stages is None:
+        stages = build_stages(config)
+    stage_seconds: dict[str, float] = {s.name: 0.0 for s in stages}
+    stage_seconds["sinks"] = 0.0
+    labels: Counter[str] = Counter()
+    status: Counter[str] = Counter()
+    failures: list[str] = []
+    frame_seconds: list[float] = []
+    no_table = 0
+    error = None
+    t_run = time.perf_counter()
+    bar = tqdm(
+        total=_frame_total(recording),
+        unit="frame",
+        desc="iw process",
+        disable=quiet or not sys.stderr.isatty(),
+        file=sys.stderr,
+    )
+    frames = iter(recording)
+    try:
+        while True:
+            try:
+                frame = next(frames)
+            except StopIteration:
+                break
+            except RecordingError as exc:
+                error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                break
+            t_frame = time.perf_counter()
+            state = FrameState(frame=frame)
+            timings: dict[str, float] = {}
+            for stage in stages:
+                t0 = time.perf_counter()
+                state = stage.run(state)
+                timings[stage.name] = time.perf_counter() - t0
+            result = state.result(timings)
+            t0 = time.perf_counter()
+            for sink in sinks:
+                sink.log_frame(result)
+            timings["sinks"] = time.perf_counter() - t0
+            for k, v in timings.items():
+                stage_seconds[k] = stage_seconds.get(k, 0.0) + v
+            frame_seconds.append(time.perf_counter() - t_frame)
+            if state.table is None:
+                no_table += 1
+            for obj in state.objects:
+                labels[obj.label] += 1
+                status[obj.status] += 1
+                if obj.status != "ok" and len(failures) < 5:
+                    failures.append(f"frame {frame.index} {obj.id} {obj.status}: {obj.reason}")
+            bar.update(1)
+            bar.set_postfix(objects=len(state.objects))
+    finally:
+        bar.close()
+    return RunSummary(
+        frames=len(frame_seconds),
+        objects=sum(labels.values()),
+        labels=dict(labels),
+        ok=status["ok"],
+        rejected=status["rejected"],
+        failed=status["failed"],
+        frames_without_table=no_table,
+        stage_seconds=stage_seconds,
+        frame_seconds=tuple(frame_seconds),
+        seconds=time.perf_counter() - t_run,
+        error=error,
+        failures=tuple(failures),
+    )

@@ -1,0 +1,70 @@
+"""Stage `detect`: the configured detector; one `ObjectResult` per detection."""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
+
+from detectors.base import Detection, Detector, DetectorConfig
+from pipeline.stages.base import FrameState
+from pipeline.types import ObjectResult
+
+if TYPE_CHECKING:
+    from pipeline.run import PipelineConfig
+
+
+def object_id(det: Detection, k: int) -> str:
+    """A per-frame id: the ground-truth instance id when known, else `<label>_<k>`."""
+    gt = getattr(det, "instance_id", "")
+    return str(gt) if gt else f"{det.label}_{k}"
+
+
+@dataclass(frozen=True)
+class DetectStage:
+    """Runs a `Detector`; detectors whose `detect` takes `table=` get the scene's plane."""
+
+    detector: Detector
+    name: str = "detect"
+
+    def run(self, state: FrameState) -> FrameState:
+        if _takes_table(self.detector):
+            dets = self.detector.detect(state.frame, table=state.table)
+        else:
+            dets = self.detector.detect(state.frame)
+        objects = tuple(
+            ObjectResult(
+                id=object_id(d, k),
+                label=d.label,
+                score=float(d.score),
+                box_xyxy=d.box_xyxy,
+                mask=d.mask,
+                cloud_raw=None,
+                cloud=None,
+                prompt=d.prompt,
+            )
+            for k, d in enumerate(dets)
+        )
+        return replace(state, detections=tuple(dets), objects=objects)
+
+
+def _takes_table(detector: Detector) -> bool:
+    try:
+        return "table" in inspect.signature(detector.detect).parameters
+    except (TypeError, ValueError):
+        return False
+
+
+def build(config: PipelineConfig) -> DetectStage:
+    from detectors.registry import load_detector
+
+    dcfg = DetectorConfig(
+        categories=tuple(config.categories),
+        device=config.device,
+        seed=config.seed,
+        model=config.model,
+        sam_model=config.sam_model,
+        prompts=tuple(config.prompts),
+        options=tuple(config.detector_options),
+    )
+    return DetectStage(load_detector(config.detector, dcfg))

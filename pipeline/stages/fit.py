@@ -1,0 +1,103 @@
+"""Stage `fit`: each object's category model fitted to its cloud, with the upright prior.
+
+The table normal is the up axis (`FitConfig.up`) and, for single-camera clouds, the
+camera centre enables the visibility-aware cost (`FitConfig.camera`). A fit the
+detector already made for the same label and cloud (the geometric detector labels by
+fitting) is reused. An upright fit whose lowest point is within `snap_to_table` of the
+table is moved onto it. Confidence below `reject_below` marks the object `rejected`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from pipeline.stages.base import FrameState, map_objects
+from pipeline.types import ObjectResult, TablePlane
+from warp.results import ShapeFit
+
+if TYPE_CHECKING:
+    from pipeline.run import PipelineConfig
+
+NO_MODEL_LABELS = frozenset({"unknown", ""})
+
+
+def rest_on_table(fit: ShapeFit, table: TablePlane, max_gap: float) -> ShapeFit:
+    """Move `fit` along the table normal so that its lowest mesh point touches the table,
+    when that point is within `max_gap` of the plane (above or below)."""
+    verts = np.asarray(fit.points[: fit.n_vertices], dtype=np.float64)
+    if len(verts) == 0 or max_gap <= 0:
+        return fit
+    gap = float(table.distance(verts).min())
+    if abs(gap) > max_gap or gap == 0.0:
+        return fit
+    shift = -gap * np.asarray(table.normal, dtype=np.float64)
+    T = np.array(fit.T_world_object, dtype=np.float64, copy=True)
+    T[:3, 3] += shift
+    return replace(fit, T_world_object=T, points=(fit.points + shift).astype(np.float32))
+
+
+@dataclass
+class FitStage:
+    """Fits category models (loaded once per run) to the object clouds."""
+
+    preset: str = "default"
+    device: str = "cpu"
+    seed: int = 0
+    reject_below: float = 0.3
+    snap_to_table: float = 0.03
+    models: dict = field(default_factory=dict)  # category -> CategoryModel (run cache)
+    name: str = "fit"
+
+    def model(self, category: str):
+        from warp.model import load_model
+
+        if category not in self.models:
+            self.models[category] = load_model(category)
+        return self.models[category]
+
+    def run(self, state: FrameState) -> FrameState:
+        return map_objects(state, self.name, self._fit_one)
+
+    def _fit_one(self, obj: ObjectResult, state: FrameState) -> ObjectResult:
+        from warp.fit import FitConfig, fit_shape
+
+        if obj.label in NO_MODEL_LABELS:
+            return replace(
+                obj, status="rejected", reason="fit: no category model explains this object"
+            )
+        k = next((i for i, o in enumerate(state.objects) if o.id == obj.id), 0)
+        det = state.detections[k] if k < len(state.detections) else None
+        fit = getattr(det, "fit", None) if not state.fused else None
+        if fit is None or fit.category != obj.label:
+            cfg = FitConfig(
+                preset=self.preset,
+                upright=state.table is not None,
+                up=None if state.table is None else np.asarray(state.table.normal, np.float64),
+                camera=None if state.fused or state.camera is None else state.camera,
+                device=self.device,
+                seed=self.seed + k,
+            )
+            fit = fit_shape(self.model(obj.label), obj.cloud, cfg)
+        if state.table is not None:
+            fit = rest_on_table(fit, state.table, self.snap_to_table)
+        if not np.isfinite(fit.confidence) or fit.confidence < self.reject_below:
+            return replace(
+                obj,
+                fit=fit,
+                status="rejected",
+                reason=f"fit: confidence {fit.confidence:.2f} below {self.reject_below:.2f}",
+            )
+        return replace(obj, fit=fit)
+
+
+def build(config: PipelineConfig) -> FitStage:
+    return FitStage(
+        preset=config.fit_preset,
+        device=config.device,
+        seed=config.seed,
+        reject_below=config.reject_below,
+        snap_to_table=config.snap_to_table,
+    )

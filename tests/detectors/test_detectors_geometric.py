@@ -1,0 +1,69 @@
+"""The geometric detector: clusters on the table become masks; labels by size and by fit."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from detectors.base import DetectorConfig
+from detectors.geometric import GeometricDetector, find_clusters, shortlist
+from pipeline.table import find_table
+
+
+def _iou(a: np.ndarray, b: np.ndarray) -> float:
+    return float((a & b).sum() / max((a | b).sum(), 1))
+
+
+@pytest.mark.parametrize("with_tf", [True, False])
+def test_clusters_match_ground_truth_masks(tabletop_frame, with_tf):
+    frame = tabletop_frame(with_tf=with_tf)
+    table = find_table(frame)
+    assert table is not None
+    clusters = find_clusters(frame, table)
+    gt = frame.ground_truth
+    assert len(clusters) == len(gt.ids)
+    for k in range(1, len(gt.ids) + 1):
+        truth = gt.instance_mask == k
+        best = max(_iou(c.mask, truth) for c in clusters)
+        assert best > 0.8, (gt.labels[k - 1], best)
+
+
+def test_cluster_sizes_are_measured_from_the_table(tabletop_frame):
+    frame = tabletop_frame()
+    table = find_table(frame)
+    heights = sorted(round(c.height, 2) for c in find_clusters(frame, table))
+    assert heights == pytest.approx([0.06, 0.10, 0.22], abs=0.015)
+
+
+def test_nothing_on_an_empty_table(tabletop_frame):
+    frame = tabletop_frame(meshes=[])
+    det = GeometricDetector(DetectorConfig(options=(("fit", "0"),)))
+    assert det.detect(frame) == []
+
+
+def test_shortlist_by_size():
+    cats = ("mug", "bowl", "bottle", "box")
+    assert shortlist(cats, 0.25, 0.07, 1) == ["bottle"]
+    assert shortlist(cats, 0.06, 0.16, 1) == ["bowl"]
+    assert "mug" in shortlist(cats, 0.10, 0.11, 2)
+    assert len(shortlist(cats, 0.10, 0.11, 3)) == 3
+
+
+def test_size_only_labels_and_boxes(tabletop_frame):
+    frame = tabletop_frame()
+    det = GeometricDetector(DetectorConfig(options=(("fit", "0"),)))
+    dets = det.detect(frame)
+    assert len(dets) == 3
+    for d in dets:
+        assert d.mask.shape == frame.depth.shape and d.mask.dtype == bool
+        ys, xs = np.nonzero(d.mask)
+        assert d.box_xyxy.tolist() == [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1]
+    labels = {d.label for d in dets}
+    assert {"bottle", "bowl"} <= labels
+
+
+def test_bad_option_is_a_detector_error():
+    from detectors.base import DetectorError
+
+    with pytest.raises(DetectorError):
+        GeometricDetector(DetectorConfig(options=(("shortlist", "two"),)))
