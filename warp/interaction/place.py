@@ -1,0 +1,224 @@
+"""Placement demonstrations (child on/in parent) as interaction points (paper §4.3, A.6).
+
+At the moment of release, child and parent points closer than `delta` form pairs;
+farthest point sampling keeps at most `max_pairs` of them. Each pair's parent point
+becomes a parent index `I_P` and, on the child, a *virtual point* anchored to its
+`k` nearest child points by offsets (child object frame). On new fits the anchors
+and the parent points move with their warps; Kabsch between the re-anchored virtual
+points (child frame) and the warped parent points (world) gives `T_world_child`.
+
+Defaults follow the reference code (`delta` 3 cm, at most 100 pairs by farthest
+point sampling, `k` = 10 anchors per virtual point, mean of anchor + offset).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from warp.demo_io import read_demo, write_demo
+from warp.errors import WarpError
+from warp.interaction.common import farthest_point_indices, inverse, jsonable
+from warp.kabsch import kabsch, transform_points
+from warp.results import Placement, ShapeFit
+
+
+@dataclass(frozen=True)
+class PlaceDemoConfig:
+    """How interaction points are extracted from a placement demo."""
+
+    delta: float = 0.03  # child/parent points closer than this form pairs (reference: 0.03)
+    max_pairs: int = 100  # farthest point sampling keeps at most this many (reference: 100)
+    k: int = 10  # child points anchoring each virtual point (reference: 10)
+    seed: int = 0
+
+
+@dataclass(frozen=True)
+class PlaceDemo:
+    """One demonstrated placement of a child category relative to a parent category."""
+
+    name: str
+    child_category: str
+    parent_category: str
+    knn: np.ndarray  # (P, k) int64 child canonical indices anchoring each virtual point
+    offsets: np.ndarray  # (P, k, 3) float32 virtual point - anchor, child object frame
+    parent_indices: np.ndarray  # (P,) int64 I_P into the parent's canonical cloud
+    n_child_points: int
+    n_parent_points: int
+    T_parent_child: np.ndarray  # (4, 4) demonstrated pose of the child in the parent frame
+    self_error: float  # metres: how well the demo predicts itself from its initial state
+    metadata: dict = field(default_factory=dict)
+
+    @classmethod
+    def from_fits(
+        cls,
+        child_fit: ShapeFit,
+        parent_fit: ShapeFit,
+        *,
+        initial_child_fit: ShapeFit | None = None,
+        name: str = "place",
+        config: PlaceDemoConfig = PlaceDemoConfig(),
+        metadata: dict | None = None,
+    ) -> PlaceDemo:
+        """Record a demo from the child and parent fits at release (world frame).
+
+        `initial_child_fit`: the child as fitted in its initial state (before it was
+        moved). When given, the demo's `self_error` is how far the placement it
+        predicts from that fit lands from the demonstrated one (Appendix A.6: the
+        most informative of several demos is the one that predicts itself best);
+        otherwise it is measured on the release fit itself.
+        """
+        child_w = np.asarray(child_fit.points, dtype=np.float64)
+        parent_w = np.asarray(parent_fit.points, dtype=np.float64)
+        dist, j = cKDTree(parent_w).query(child_w, distance_upper_bound=config.delta)
+        near = np.isfinite(dist)
+        if near.sum() < 3:
+            raise WarpError(
+                f"placement demo: fewer than 3 child/parent point pairs closer than "
+                f"{config.delta * 100:.1f} cm; is the child touching the parent?"
+            )
+        ci = np.nonzero(near)[0]
+        pj = j[near]
+        sel = farthest_point_indices(child_w[ci], config.max_pairs, config.seed)
+        pj = pj[sel]
+        # parent points of the pairs are the virtual points; anchor them on the child
+        T_child_world = inverse(child_fit.T_world_object)
+        vps_child = transform_points(T_child_world, parent_w[pj])
+        child_obj = np.asarray(child_fit.points_object, dtype=np.float64)
+        k = min(config.k, child_obj.shape[0])
+        _, knn = cKDTree(child_obj).query(vps_child, k=k)
+        knn = np.asarray(knn, dtype=np.int64).reshape(len(pj), k)
+        offsets = (vps_child[:, None, :] - child_obj[knn]).astype(np.float32)
+        T_parent_child = inverse(parent_fit.T_world_object) @ child_fit.T_world_object
+        demo = cls(
+            name=name,
+            child_category=child_fit.category,
+            parent_category=parent_fit.category,
+            knn=knn,
+            offsets=offsets,
+            parent_indices=np.asarray(pj, dtype=np.int64),
+            n_child_points=int(child_obj.shape[0]),
+            n_parent_points=int(parent_w.shape[0]),
+            T_parent_child=T_parent_child,
+            self_error=0.0,
+            metadata={"delta": config.delta, "k": k, **(metadata or {})},
+        )
+        probe = initial_child_fit if initial_child_fit is not None else child_fit
+        predicted = demo.transfer(probe, parent_fit).T_world_child
+        pts = np.asarray(probe.points_object, dtype=np.float64)
+        err = np.linalg.norm(
+            transform_points(predicted, pts) - transform_points(child_fit.T_world_object, pts),
+            axis=1,
+        )
+        return _replace_self_error(demo, float(err.mean()))
+
+    def transfer(
+        self,
+        child_fit: ShapeFit,
+        parent_fit: ShapeFit,
+        *,
+        child: str = "child",
+        parent: str = "parent",
+        residual_scale: float = 0.01,
+    ) -> Placement:
+        """Where to put the child relative to the parent (both fits in the world frame).
+
+        `child` / `parent` are the object ids written into the Placement. The score is
+        exp(-rms / residual_scale) of the virtual-point alignment.
+        """
+        if child_fit.points.shape[0] != self.n_child_points:
+            raise WarpError(
+                f"placement demo {self.name!r}: child cloud has {child_fit.points.shape[0]} "
+                f"points, the demo was made for {self.n_child_points} (another model?)"
+            )
+        if parent_fit.points.shape[0] != self.n_parent_points:
+            raise WarpError(
+                f"placement demo {self.name!r}: parent cloud has {parent_fit.points.shape[0]} "
+                f"points, the demo was made for {self.n_parent_points} (another model?)"
+            )
+        child_obj = np.asarray(child_fit.points_object, dtype=np.float64)
+        virtual = np.mean(child_obj[self.knn] + self.offsets, axis=1)  # child frame
+        target = np.asarray(parent_fit.points[self.parent_indices], dtype=np.float64)  # world
+        T_world_child = kabsch(virtual, target)
+        d = transform_points(T_world_child, virtual) - target
+        rms = float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+        return Placement(
+            child=child,
+            parent=parent,
+            T_world_child=T_world_child,
+            T_parent_child=inverse(parent_fit.T_world_object) @ T_world_child,
+            score=float(np.exp(-rms / residual_scale)),
+            demo=self.name,
+        )
+
+    def save(self, path: str | Path) -> Path:
+        """Write the demo as `.npz` + JSON header (warp.demo_io)."""
+        arrays = {
+            "knn": np.asarray(self.knn, dtype=np.int64),
+            "offsets": np.asarray(self.offsets, dtype=np.float32),
+            "parent_indices": np.asarray(self.parent_indices, dtype=np.int64),
+            "T_parent_child": np.asarray(self.T_parent_child, dtype=np.float64),
+        }
+        meta = {
+            "name": self.name,
+            "child_category": self.child_category,
+            "parent_category": self.parent_category,
+            "n_child_points": int(self.n_child_points),
+            "n_parent_points": int(self.n_parent_points),
+            "self_error": float(self.self_error),
+            "metadata": jsonable(self.metadata),
+        }
+        return write_demo(path, "place", arrays, meta)
+
+    @classmethod
+    def load(cls, path: str | Path) -> PlaceDemo:
+        """Read a placement demo file (validated; WarpError naming the file if bad)."""
+        f = read_demo(path)
+        if f.kind != "place":
+            raise WarpError(f"{path}: is a {f.kind} demo, not a placement demo")
+        return cls.from_file(f)
+
+    @classmethod
+    def from_file(cls, f: Any) -> PlaceDemo:
+        """Build from a validated `warp.demo_io.DemoFile`."""
+        a, m = f.arrays, f.meta
+        return cls(
+            name=m["name"],
+            child_category=m["child_category"],
+            parent_category=m["parent_category"],
+            knn=a["knn"].astype(np.int64),
+            offsets=a["offsets"].astype(np.float32),
+            parent_indices=a["parent_indices"].astype(np.int64),
+            n_child_points=int(m["n_child_points"]),
+            n_parent_points=int(m["n_parent_points"]),
+            T_parent_child=a["T_parent_child"].astype(np.float64),
+            self_error=float(m["self_error"]),
+            metadata=dict(m.get("metadata") or {}),
+        )
+
+
+def select_place_demo(demos: Iterable[PlaceDemo]) -> PlaceDemo:
+    """The most informative demo: lowest `self_error` (Appendix A.6); ties by name."""
+    demos = list(demos)
+    if not demos:
+        raise WarpError("no placement demos to choose from")
+    return min(demos, key=lambda d: (d.self_error, d.name))
+
+
+def best_place_demos(demos: Iterable[PlaceDemo]) -> dict[tuple[str, str], PlaceDemo]:
+    """One demo per (child category, parent category): the most informative."""
+    groups: dict[tuple[str, str], list[PlaceDemo]] = {}
+    for d in demos:
+        groups.setdefault((d.child_category, d.parent_category), []).append(d)
+    return {key: select_place_demo(group) for key, group in groups.items()}
+
+
+def _replace_self_error(demo: PlaceDemo, err: float) -> PlaceDemo:
+    from dataclasses import replace
+
+    return replace(demo, self_error=err)
