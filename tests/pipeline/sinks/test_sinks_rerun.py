@@ -166,3 +166,45 @@ def test_grasp_outline_geometry() -> None:
     np.testing.assert_allclose(jaw[-1], [0, -0.04, 0], atol=1e-7)
     assert jaw[1, 2] == pytest.approx(-0.05) and stem[-1, 2] == pytest.approx(-0.11)
     assert g.segments(0.08).shape == (4, 2, 3)
+
+
+def test_connect_streams_to_a_running_server(tmp_path, frame_results, rerun_cli, run) -> None:
+    """`connect=PORT`: a real `rerun --save` gRPC server receives and stores the stream."""
+    import signal
+    import socket
+    import subprocess
+    import time
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    saved = tmp_path / "received.rrd"
+    server = subprocess.Popen(
+        [rerun_cli, "--port", str(port), "--save", str(saved)],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    try:
+        deadline = time.monotonic() + 20
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=0.2).close()
+                break
+            except OSError:
+                assert time.monotonic() < deadline, "rerun server did not start"
+                time.sleep(0.1)
+        with RerunSink(connect=f"127.0.0.1:{port}") as sink:
+            for r in frame_results:
+                sink.log_frame(r)
+        time.sleep(0.5)
+    finally:
+        server.send_signal(signal.SIGINT)
+        try:
+            server.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            server.kill()
+            server.wait()
+    verify = run(rerun_cli, "rrd", "verify", "--check-footers", "false", str(saved))
+    assert verify.returncode == 0, verify.stderr
+    entities = {e for e, _ in _chunks(run, rerun_cli, saved)}
+    assert {"/world/camera/color", "/world/objects/box-0/mesh", "/world/table"} <= entities
