@@ -110,11 +110,9 @@ def process(
 ) -> None:
     """Find the objects in RECORDING, fit category models, and write what was found.
 
-    Every frame: table plane (RANSAC) → detector → cleaned object clouds → shape+pose
-    fit with the table as up → grasps → sinks. World frame = the log's TF world, or the
-    camera frame when the log has no TF. A fit that fails is logged with its reason and
-    the run goes on; a truncated recording keeps every complete frame's outputs and
-    exits with code 2.
+    Every frame: table plane (RANSAC) → detector → cleaned object clouds → shape+pose fit with the table as up → grasps → sinks. The world frame is the log's TF world, or the camera frame when the log has no TF.
+
+    A fit that fails is logged with its reason and the run goes on. A truncated recording keeps every complete frame's outputs and exits with code 2.
 
     Examples:
 

@@ -1,0 +1,131 @@
+"""The run loop: stages in order, per-object failures recorded, truncation keeps outputs."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pytest
+
+from pipeline.run import PipelineConfig, process_recording
+from pipeline.stages import STAGE_ORDER, build_stages, map_objects
+from pipeline.stages.clouds import CloudsStage
+from pipeline.stages.detect import DetectStage
+from pipeline.stages.scene import SceneStage
+from recordings.errors import RecordingError
+
+
+class Collect:
+    """A sink that keeps what it is given."""
+
+    def __init__(self):
+        self.results = []
+
+    def log_frame(self, result):
+        self.results.append(result)
+
+
+@dataclass(frozen=True)
+class FailOn:
+    """A stage that raises on objects with one label (to test per-object failure)."""
+
+    label: str
+    name: str = "boom"
+
+    def run(self, state):
+        def one(obj, st):
+            if obj.label == self.label:
+                raise RuntimeError("synthetic failure\nsecond line")
+            return obj
+
+        return map_objects(state, self.name, one)
+
+
+def _stages(config):
+    from detectors.masks import MaskDetector
+
+    return [
+        SceneStage(config.table, config.seed),
+        DetectStage(MaskDetector()),
+        CloudsStage(config.cloud, config.fuse_views, config.seed),
+    ]
+
+
+def test_stage_order_is_documented():
+    assert STAGE_ORDER[:4] == ("scene", "detect", "clouds", "fit")
+    assert STAGE_ORDER.index("grasps") < STAGE_ORDER.index("meshes")
+
+
+def test_default_stages_build(tmp_path):
+    cfg = PipelineConfig(detector="masks", export_meshes_dir=tmp_path / "m", grasps=False)
+    names = [s.name for s in build_stages(cfg)]
+    assert names[:4] == ["scene", "detect", "clouds", "fit"] and names[-1] == "meshes"
+    no_export = PipelineConfig(detector="masks", grasps=False)
+    assert "meshes" not in [s.name for s in build_stages(no_export)]
+
+
+def test_frames_flow_to_sinks_with_table_and_clean_clouds(primitive_frames):
+    cfg = PipelineConfig(detector="masks")
+    sink = Collect()
+    summary = process_recording(primitive_frames, cfg, [sink], quiet=True, stages=_stages(cfg))
+    assert summary.frames == 2 and len(sink.results) == 2 and summary.error is None
+    assert summary.labels == {"bottle": 2, "bowl": 2, "box": 2}
+    assert set(summary.stage_seconds) == {"scene", "detect", "clouds", "sinks"}
+    for res in sink.results:
+        # world frame from TF: the table is z = 0, normal +Z
+        assert res.table.normal == pytest.approx([0, 0, 1], abs=0.01)
+        assert abs(res.table.offset) < 0.005
+        for obj in res.objects:
+            assert obj.status == "ok", obj.reason
+            assert obj.cloud.dtype == np.float32 and len(obj.cloud) >= cfg.cloud.min_points
+            assert obj.cloud[:, 2].min() > cfg.cloud.table_margin - 1e-6
+            assert set(res.timings) >= {"scene", "detect", "clouds"}
+
+
+def test_world_is_camera_frame_without_tf(primitive_frames):
+    frames = [replace(f, T_world_camera=None) for f in primitive_frames[:1]]
+    cfg = PipelineConfig(detector="masks")
+    sink = Collect()
+    process_recording(frames, cfg, [sink], quiet=True, stages=_stages(cfg))
+    res = sink.results[0]
+    T = primitive_frames[0].T_world_camera
+    # the plane normal seen from the camera is world +Z rotated into the camera
+    assert res.table.normal == pytest.approx(T[:3, :3].T @ [0, 0, 1], abs=0.01)
+    cam_points = res.objects[0].cloud
+    assert cam_points[:, 2].min() > 0.2  # in front of the camera
+
+
+def test_one_failing_object_does_not_stop_the_frame(primitive_frames):
+    cfg = PipelineConfig(detector="masks")
+    sink = Collect()
+    stages = [*_stages(cfg), FailOn("bowl")]
+    summary = process_recording(primitive_frames, cfg, [sink], quiet=True, stages=stages)
+    assert summary.failed == 2 and summary.ok == 4
+    for res in sink.results:
+        by_label = {o.label: o for o in res.objects}
+        assert by_label["bowl"].status == "failed"
+        assert by_label["bowl"].reason == "boom: RuntimeError: synthetic failure"
+        assert by_label["box"].status == "ok"
+    assert "failed" in summary.format()
+
+
+def test_truncated_recording_keeps_the_frames_before(primitive_frames):
+    def truncated():
+        yield primitive_frames[0]
+        raise RecordingError("scene.mcap: truncated after 1 frame")
+
+    cfg = PipelineConfig(detector="masks")
+    sink = Collect()
+    summary = process_recording(truncated(), cfg, [sink], quiet=True, stages=_stages(cfg))
+    assert summary.frames == 1 and len(sink.results) == 1
+    assert summary.error == "scene.mcap: truncated after 1 frame"
+    assert "stopped early" in summary.format()
+
+
+def test_too_few_points_is_a_failure_with_reason(primitive_frames):
+    cfg = PipelineConfig(detector="masks")
+    cfg = replace(cfg, cloud=replace(cfg.cloud, min_points=100000))
+    sink = Collect()
+    process_recording(primitive_frames[:1], cfg, [sink], quiet=True, stages=_stages(cfg))
+    for obj in sink.results[0].objects:
+        assert obj.status == "failed" and "points after cleaning" in obj.reason
