@@ -1,0 +1,85 @@
+"""Stage `grasps`: grasp demos of each fitted object's category transferred to its fit.
+
+Demos come from `PipelineConfig.grasp_demos_dir` (None: the shipped ones in
+`warp/demos/`), loaded once per run. Every demo of the object's category gives a
+candidate (`warp.interaction.rank_grasps`); candidates are scored against the
+object's fitted mesh, the observed points of the scene above the table and the
+table itself, with reachability from above the table, and kept best first.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from pipeline.stages.base import FrameState, map_objects
+from pipeline.types import ObjectResult
+
+if TYPE_CHECKING:
+    from pipeline.run import PipelineConfig
+
+
+def obstacle_points(state: FrameState, min_height: float = 0.005) -> np.ndarray | None:
+    """Observed world points the open gripper must not swallow: the scene above the
+    table (when both are known), else every object's cleaned cloud."""
+    if state.scene is not None and state.table is not None and len(state.scene.points):
+        pts = np.asarray(state.scene.points, dtype=np.float64)
+        return pts[state.table.distance(pts) > min_height].astype(np.float32)
+    clouds = [o.cloud for o in state.objects if o.cloud is not None and len(o.cloud)]
+    return np.vstack(clouds).astype(np.float32) if clouds else None
+
+
+@dataclass(frozen=True)
+class GraspStage:
+    """Transfers grasp demos (grouped by category) to every accepted fit."""
+
+    demos: dict  # category -> tuple[GraspDemo, ...]
+    gripper: Any
+    max_grasps: int = 5
+    name: str = "grasps"
+
+    def run(self, state: FrameState) -> FrameState:
+        if not any(o.fit is not None and o.fit.category in self.demos for o in state.objects):
+            return state
+        obstacles = obstacle_points(state)
+        table = None
+        if state.table is not None:
+            table = (np.asarray(state.table.normal, dtype=np.float64), float(state.table.offset))
+
+        def one(obj: ObjectResult, st: FrameState) -> ObjectResult:
+            from warp.interaction import rank_grasps
+
+            if obj.fit is None or obj.fit.category not in self.demos:
+                return obj
+            grasps = rank_grasps(
+                list(self.demos[obj.fit.category]),
+                obj.fit,
+                self.gripper,
+                cloud=obstacles,
+                table=table,
+            )
+            return replace(obj, grasps=tuple(grasps[: self.max_grasps]))
+
+        return map_objects(state, self.name, one)
+
+
+def build(config: PipelineConfig) -> GraspStage | None:
+    """The stage, or None when grasps are off or the demo folder holds no grasp demos."""
+    if not getattr(config, "grasps", True):
+        return None
+    from warp.interaction import grasp_demos, shipped_demos_dir
+
+    directory = config.grasp_demos_dir
+    if directory is None and not shipped_demos_dir().is_dir():
+        return None
+    by_category: dict[str, list] = {}
+    for demo in grasp_demos(directory):
+        by_category.setdefault(demo.category, []).append(demo)
+    if not by_category:
+        return None
+    from warp.gripper import load_gripper
+
+    gripper = load_gripper(getattr(config, "gripper", None) or "panda")
+    return GraspStage(demos={k: tuple(v) for k, v in by_category.items()}, gripper=gripper)

@@ -1,0 +1,315 @@
+"""Build the shipped demos in `warp/demos/` (`python -m warp.build_demos`, `make demos`).
+
+Every demo is recorded by the project's own code on the shipped category models'
+canonical shapes (procedural instances, see `warp.build_models`): gripper poses and
+placements are derived from each canonical mesh's geometry by ray casting, never
+typed in by hand, so a rebuilt model gets matching demos with one command.
+
+Grasps (Panda hand): mug by rim and by handle, cup by rim, bowl by rim, bottle by
+body, box by a wall. Placements: mug on tree (handle on a branch), bowl on mug,
+bottle in box. Run it again after `make models`: demos index the model's canonical
+points, and `tests/interaction` checks that every shipped demo matches its model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from warp.errors import WarpError
+from warp.interaction import GraspDemo, PlaceDemo, shipped_demos_dir
+from warp.interaction.fits import canonical_fit
+from warp.interaction.grasp import GraspTransferConfig, _collisions
+from warp.kabsch import transform_points
+
+
+def model_fingerprint(model: Any) -> str:
+    """First 16 hex digits of the SHA-256 of the model's canonical points."""
+    pts = np.ascontiguousarray(np.asarray(model.canonical_points, dtype=np.float32))
+    return hashlib.sha256(pts.tobytes()).hexdigest()[:16]
+
+
+def _ray_hits(mesh: Any, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Distances along a ray to every surface crossing, sorted."""
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
+        o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
+    )
+    d = np.asarray(direction, dtype=np.float64)
+    d = d / np.linalg.norm(d)
+    out, start = [], np.asarray(origin, dtype=np.float64)
+    travelled = 0.0
+    for _ in range(16):  # walk through the surfaces one hit at a time
+        ray = o3d.core.Tensor(np.r_[start, d][None].astype(np.float32))
+        t = float(scene.cast_rays(ray)["t_hit"].numpy()[0])
+        if not np.isfinite(t):
+            break
+        travelled += t
+        out.append(travelled)
+        start = start + (t + 1e-4) * d
+        travelled += 1e-4
+    return np.asarray(out)
+
+
+def _frame(approach: np.ndarray, closing: np.ndarray, tool: np.ndarray) -> np.ndarray:
+    """T_world_gripper from approach (+z) and closing (+y) directions and the tool point."""
+    z = np.asarray(approach, dtype=np.float64)
+    z /= np.linalg.norm(z)
+    y = np.asarray(closing, dtype=np.float64)
+    y = y - (y @ z) * z
+    y /= np.linalg.norm(y)
+    T = np.eye(4)
+    T[:3, :3] = np.stack([np.cross(y, z), y, z], axis=1)
+    T[:3, 3] = tool
+    return T
+
+
+def _pad_extent(gripper: Any, opening: float) -> tuple[float, float]:
+    """(min z, max z) of the finger inner faces in the gripper frame."""
+    pads = np.asarray(gripper.finger_inner_points(opening, 200))
+    return float(pads[:, 2].min()), float(pads[:, 2].max())
+
+
+def _back_off(fit: Any, gripper: Any, T: np.ndarray, opening: float, steps: int = 30) -> np.ndarray:
+    """Move the gripper back along its approach until, opened, it does not hit the object."""
+    cfg = GraspTransferConfig()
+    for k in range(steps):
+        Tk = T.copy()
+        Tk[:3, 3] -= k * 0.002 * T[:3, 2]
+        hit_obj, _, _ = _collisions(gripper, opening, Tk, fit.points, None, None, cfg)
+        if not hit_obj:
+            return Tk
+    raise WarpError("build_demos: no collision-free approach found")
+
+
+@dataclass(frozen=True)
+class GraspSpec:
+    name: str
+    category: str
+    pose: Callable[[Any, Any, float], np.ndarray]  # (fit, gripper, opening) -> T
+    opening: float
+
+
+def rim_pose(fit: Any, gripper: Any, opening: float, azimuth: float = np.pi) -> np.ndarray:
+    """Top-down on the wall at `azimuth` (radians about z; the mug handle is at 0)."""
+    mesh = fit.mesh("object")
+    top = float(mesh.vertices[:, 2].max())
+    radial = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
+    hits = _ray_hits(mesh, np.array([0.0, 0.0, top - 0.01]), radial)
+    if hits.size < 2:
+        raise WarpError(f"build_demos: no wall found on the {fit.category} at the rim")
+    mid = 0.5 * (hits[0] + hits[1])
+    _, zmax = _pad_extent(gripper, opening)
+    tool = mid * radial + np.array([0.0, 0.0, top - 0.018 + zmax])
+    return _back_off(fit, gripper, _frame([0, 0, -1], radial, tool), opening)
+
+
+def handle_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
+    """From the side (approach -x), pinching the handle's outer bar across its thickness."""
+    mesh = fit.mesh("object")
+    top = float(mesh.vertices[:, 2].max())
+    rows = []
+    for z in np.linspace(0.1 * top, 0.9 * top, 33):
+        h = _ray_hits(mesh, np.array([0.0, 0.0, z]), np.array([1.0, 0.0, 0.0]))
+        if h.size >= 4:
+            rows.append((z, h[1], h[2], h[3]))
+    if not rows:
+        raise WarpError("build_demos: no handle found along +x of the mug")
+    z, outer, h_in, h_out = rows[len(rows) // 2]
+    _, zmax = _pad_extent(gripper, opening)
+    x = max(0.5 * (h_in + h_out), outer + zmax + 0.004)
+    tool = np.array([x, 0.0, z])
+    return _back_off(fit, gripper, _frame([-1, 0, 0], [0, 1, 0], tool), opening)
+
+
+def body_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
+    """From the side (approach -x) around the body at 35 % of the height."""
+    mesh = fit.mesh("object")
+    top = float(mesh.vertices[:, 2].max())
+    tool = np.array([0.0, 0.0, 0.35 * top])
+    return _back_off(fit, gripper, _frame([-1, 0, 0], [0, 1, 0], tool), opening)
+
+
+def wall_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
+    """Top-down on the middle of the +x wall."""
+    return rim_pose(fit, gripper, opening, azimuth=0.0)
+
+
+GRASPS = (
+    GraspSpec("mug_rim", "mug", rim_pose, 0.04),
+    GraspSpec("mug_handle", "mug", handle_pose, 0.05),
+    GraspSpec("cup_rim", "cup", rim_pose, 0.04),
+    GraspSpec("bowl_rim", "bowl", rim_pose, 0.04),
+    GraspSpec("bottle_body", "bottle", body_pose, 0.08),
+    GraspSpec("box_wall", "box", wall_pose, 0.04),
+)
+
+
+def _settle(child: Any, parent: Any, T: np.ndarray, direction: np.ndarray, gap: float) -> Any:
+    """Move the child fit along `direction` until it comes within `gap` of the parent."""
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(parent.points)
+    d = np.asarray(direction, dtype=np.float64)
+    d /= np.linalg.norm(d)
+    obj = child.points_object
+    for k in range(400):
+        Tk = T.copy()
+        Tk[:3, 3] += k * 0.001 * d
+        dist, _ = tree.query(transform_points(Tk, obj))
+        if dist.min() < gap:
+            return Tk
+    raise WarpError("build_demos: the child never reaches the parent")
+
+
+def mug_on_tree(mug_model: Any, tree_model: Any) -> tuple[Any, Any]:
+    """Mug hung by its handle on the tree's highest branch."""
+    mug0 = canonical_fit(mug_model)
+    tree = canonical_fit(tree_model)
+    mesh = mug0.mesh("object")
+    top = float(mesh.vertices[:, 2].max())
+    rows = []
+    for z in np.linspace(0.1 * top, 0.9 * top, 33):
+        h = _ray_hits(mesh, np.array([0.0, 0.0, z]), np.array([1.0, 0.0, 0.0]))
+        if h.size >= 4:
+            rows.append((z, h[1], h[2]))
+    if not rows:
+        raise WarpError("build_demos: no handle opening found on the mug")
+    z, outer, inner = rows[len(rows) // 2]
+    hole = np.array([0.5 * (outer + inner), 0.0, z])
+    # branch: the tree points far from the post; take the highest branch's tip region
+    p = tree.points_object.astype(np.float64)
+    r = np.linalg.norm(p[:, :2], axis=1)
+    far = p[r > 0.5 * r.max()]
+    tip = far[np.argmax(far[:, 2] + 0.3 * np.linalg.norm(far[:, :2], axis=1))]
+    near = far[np.linalg.norm(far - tip, axis=1) < 0.06]
+    centre = near.mean(axis=0)
+    _, _, vt = np.linalg.svd(near - centre)
+    d = vt[0] if vt[0][:2] @ tip[:2] > 0 else -vt[0]
+    up = np.array([0.0, 0.0, 1.0])
+    zc = up - (up @ d) * d
+    zc /= np.linalg.norm(zc)
+    R = np.stack([np.cross(d, zc), d, zc], axis=1)  # mug y along the branch
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = centre - R @ hole
+    T = _settle(mug0, tree, T, -zc, 0.003)  # let the handle rest on the branch
+    return canonical_fit(mug_model, T), tree
+
+
+def bowl_on_mug(bowl_model: Any, mug_model: Any) -> tuple[Any, Any]:
+    """Bowl upright on the mug's rim."""
+    bowl0 = canonical_fit(bowl_model)
+    mug = canonical_fit(mug_model)
+    T = np.eye(4)
+    T[2, 3] = float(mug.points[:, 2].max()) + 0.05
+    T = _settle(bowl0, mug, T, [0, 0, -1], 0.003)
+    return canonical_fit(bowl_model, T), mug
+
+
+def bottle_in_box(bottle_model: Any, box_model: Any) -> tuple[Any, Any]:
+    """Bottle upright on the box's floor, in its middle."""
+    bottle0 = canonical_fit(bottle_model)
+    box = canonical_fit(box_model)
+    centre = 0.5 * (box.points[:, :2].min(axis=0) + box.points[:, :2].max(axis=0))
+    T = np.eye(4)
+    T[:2, 3] = centre
+    T[2, 3] = float(box.points[:, 2].max()) + 0.02
+    T = _settle(bottle0, box, T, [0, 0, -1], 0.003)
+    return canonical_fit(bottle_model, T), box
+
+
+PLACEMENTS = (
+    ("mug_on_tree", "mug", "tree", mug_on_tree),
+    ("bowl_on_mug", "bowl", "mug", bowl_on_mug),
+    ("bottle_in_box", "bottle", "box", bottle_in_box),
+)
+
+
+def build(out: Path, gripper_name: str = "panda", quiet: bool = False) -> list[Path]:
+    """Record every shipped demo into `out`; returns the files written."""
+    from warp.gripper import load_gripper
+    from warp.model import load_model
+
+    gripper = load_gripper(gripper_name)
+    models: dict[str, Any] = {}
+
+    def model(category: str) -> Any:
+        if category not in models:
+            models[category] = load_model(category)
+        return models[category]
+
+    written = []
+    for spec in GRASPS:
+        m = model(spec.category)
+        fit = canonical_fit(m)
+        T = spec.pose(fit, gripper, spec.opening)
+        demo = GraspDemo.from_fit(
+            fit,
+            gripper,
+            T,
+            spec.opening,
+            name=spec.name,
+            metadata={"model_fingerprint": model_fingerprint(m), "made_by": "warp.build_demos"},
+        )
+        check = demo.transfer(fit, gripper)
+        if np.linalg.norm(check.T_world_gripper[:3, 3] - T[:3, 3]) > 0.01:
+            raise WarpError(f"build_demos: {spec.name} does not reproduce its own pose")
+        written.append(demo.save(out / f"{spec.name}.npz"))
+        if not quiet:
+            print(
+                f"{spec.name}: {len(demo.indices)} contact points, width "
+                f"{demo.width * 1000:.1f} mm",
+                file=sys.stderr,
+            )
+    for name, child_cat, parent_cat, make in PLACEMENTS:
+        cm, pm = model(child_cat), model(parent_cat)
+        child, parent = make(cm, pm)
+        demo = PlaceDemo.from_fits(
+            child,
+            parent,
+            name=name,
+            metadata={
+                "child_model_fingerprint": model_fingerprint(cm),
+                "parent_model_fingerprint": model_fingerprint(pm),
+                "made_by": "warp.build_demos",
+            },
+        )
+        written.append(demo.save(out / f"{name}.npz"))
+        if not quiet:
+            print(
+                f"{name}: {len(demo.parent_indices)} interaction points, self error "
+                f"{demo.self_error * 1000:.2f} mm",
+                file=sys.stderr,
+            )
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=shipped_demos_dir())
+    parser.add_argument("--gripper", default="panda")
+    parser.add_argument("--quiet", action="store_true")
+    args = parser.parse_args(argv)
+    try:
+        build(args.out, args.gripper, args.quiet)
+    except (WarpError, FileNotFoundError) as exc:
+        print(f"build_demos: error: {str(exc).splitlines()[0]}", file=sys.stderr)
+        return 2
+    return 0
+
+
+__all__ = ["GRASPS", "PLACEMENTS", "build", "model_fingerprint"]
+
+if __name__ == "__main__":
+    sys.exit(main())
