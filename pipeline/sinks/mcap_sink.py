@@ -234,7 +234,8 @@ class McapSink(BaseSink):
                 TextAnnotation(
                     timestamp=_stamp(t),
                     position=Point2(x=x0, y=y0),
-                    text=f"{obj.id} {obj.label} {obj.score:.2f}",
+                    text=f"{obj.id} {obj.label} {obj.score:.2f}"
+                    + (f" [{obj.prompt}]" if obj.prompt else ""),
                     font_size=12.0,
                     text_color=Color(r=1.0, g=1.0, b=1.0, a=1.0),
                     background_color=Color(r=r, g=g, b=b, a=0.7),

@@ -201,7 +201,10 @@ class RerunSink(BaseSink):
                 rr.Boxes2D(
                     array=boxes,
                     array_format=rr.Box2DFormat.XYXY,
-                    labels=[f"{o.id} {o.label} {o.score:.2f}" for o in objects],
+                    labels=[
+                        f"{o.id} {o.label} {o.score:.2f}" + (f" [{o.prompt}]" if o.prompt else "")
+                        for o in objects
+                    ],
                     class_ids=[self._classes.id_for(o.label) for o in objects],
                 ),
             )
