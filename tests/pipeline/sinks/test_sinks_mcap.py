@@ -191,3 +191,16 @@ def test_failure_before_first_frame_keeps_existing_file(tmp_path) -> None:
 def test_unwritable_mcap_path(tmp_path) -> None:
     with pytest.raises(PipelineError, match="is a folder"):
         McapSink(tmp_path)
+
+
+def test_multi_camera_views_in_tf(tmp_path, frame_results) -> None:
+    import dataclasses
+
+    r0 = frame_results[0]
+    side = dataclasses.replace(r0.frame, frame_id="side_cam", views=())
+    result = dataclasses.replace(r0, frame=dataclasses.replace(r0.frame, views=(side,)))
+    path = tmp_path / "views.mcap"
+    with McapSink(path) as sink:
+        sink.log_frame(result)
+    (tf,) = [m for t, _s, m in read_mcap_messages(path) if t == "/tf"]
+    assert "side_cam" in {x.child_frame_id for x in tf.transforms}

@@ -208,3 +208,20 @@ def test_connect_streams_to_a_running_server(tmp_path, frame_results, rerun_cli,
     assert verify.returncode == 0, verify.stderr
     entities = {e for e, _ in _chunks(run, rerun_cli, saved)}
     assert {"/world/camera/color", "/world/objects/box-0/mesh", "/world/table"} <= entities
+
+
+def test_multi_camera_views(tmp_path, frame_results, rerun_cli, run) -> None:
+    import dataclasses
+
+    r0 = frame_results[0]
+    side = dataclasses.replace(r0.frame, frame_id="side_cam", views=())
+    result = dataclasses.replace(r0, frame=dataclasses.replace(r0.frame, views=(side,)))
+    path = tmp_path / "views.rrd"
+    with RerunSink(path) as sink:
+        sink.log_frame(result)
+    entities = {e for e, _ in _chunks(run, rerun_cli, path)}
+    assert {
+        "/world/views/side_cam",
+        "/world/views/side_cam/color",
+        "/world/views/side_cam/depth",
+    } <= entities
