@@ -159,6 +159,12 @@ def test_rerun_mcap_convert(mcap_file, tmp_path, rerun_cli, run) -> None:
     conv = run(rerun_cli, "mcap", "convert", str(mcap_file), "-o", str(rrd))
     assert conv.returncode == 0, conv.stderr
     assert run(rerun_cli, "rrd", "verify", str(rrd)).returncode == 0
+    check = run(rerun_cli, "mcap", "check", str(mcap_file))
+    assert check.returncode == 0, check.stderr
+    rows = [
+        ln.split() for ln in check.stdout.splitlines() if ln.startswith(("ok", "warn", "error"))
+    ]
+    assert len(rows) == 17 and all(r[0] == "ok" for r in rows), check.stdout
     stats = run(rerun_cli, "rrd", "stats", str(rrd)).stdout
     # rerun's Foxglove decoder understood images, calibration, clouds and transforms.
     for component in ("Image:buffer", "Pinhole:image_from_camera", "Points3D:positions",
