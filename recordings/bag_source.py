@@ -9,6 +9,7 @@ compressed bags go through `rosbags.rosbag2.Reader`. ROS 1 bags go through
 from __future__ import annotations
 
 from collections.abc import Iterator
+from contextlib import closing
 from pathlib import Path
 
 import yaml
@@ -63,7 +64,7 @@ class Rosbag2Source:
                         info = TopicInfo(info.kind, info.type, prev.count + info.count, "cdr")
                     out[t] = info
             return out
-        with self._reader() as reader:
+        with closing(self._reader()) as reader:
             return {
                 c.topic: TopicInfo(ros_convert.kind_of(c.msgtype), c.msgtype, c.msgcount, "cdr")
                 for c in reader.connections
@@ -111,6 +112,8 @@ def _convert(store, conn, t, raw, ros1: bool, label) -> Iterator[tuple[str, int,
     msgtype = ros_convert.normalise_type(conn.msgtype)
     if ros_convert.kind_of(msgtype) == "other":
         return
+    if msgtype not in store.types:
+        _register(store, conn, msgtype, label)
     try:
         msg = store.deserialize_ros1(raw, msgtype) if ros1 else store.deserialize_cdr(raw, msgtype)
     except Exception as exc:
@@ -124,6 +127,25 @@ def _convert(store, conn, t, raw, ros1: bool, label) -> Iterator[tuple[str, int,
         yield conn.topic, t, neutral
 
 
+# tf2_msgs is missing from rosbags' ROS 1 store; used when a bag lacks the definition.
+_TFMESSAGE_DEF = "geometry_msgs/TransformStamped[] transforms"
+
+
+def _register(store, conn, msgtype: str, label) -> None:
+    """Add a message type the store lacks, from the definition the bag carries."""
+    from rosbags.typesys import get_types_from_msg
+
+    text = getattr(conn.msgdef, "data", None) or ""
+    if not text and msgtype == "tf2_msgs/msg/TFMessage":
+        text = _TFMESSAGE_DEF
+    try:
+        store.register(get_types_from_msg(text, msgtype))
+    except Exception as exc:
+        raise RecordingError(
+            f"{label}: cannot read message type {msgtype} on {conn.topic} ({_first_line(exc)})"
+        ) from None
+
+
 class Rosbag1Source:
     """A ROS 1 `.bag` file (RealSense Viewer, `rosbag record`)."""
 
@@ -133,7 +155,7 @@ class Rosbag1Source:
         self.path = Path(path)
         self._index_error: str | None = None
         try:
-            with self._open():
+            with closing(self._open()):
                 pass
         except RecordingError as exc:
             self._index_error = str(exc)
@@ -162,7 +184,7 @@ class Rosbag1Source:
                 c.topic: TopicInfo(ros_convert.kind_of(c.msgtype), c.msgtype, None, "ros1")
                 for c in conns
             }
-        with self._open() as reader:
+        with closing(self._open()) as reader:
             return {
                 c.topic: TopicInfo(ros_convert.kind_of(c.msgtype), c.msgtype, c.msgcount, "ros1")
                 for c in reader.connections
@@ -171,7 +193,7 @@ class Rosbag1Source:
     def time_range(self):
         if self._index_error is not None:
             return None
-        with self._open() as reader:
+        with closing(self._open()) as reader:
             return (reader.start_time, reader.end_time) if reader.message_count else None
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, int, object]]:
@@ -227,7 +249,12 @@ def _scan_bag(path: Path, strict: bool = False):
     is missing or damaged. Uses rosbags' record-header parser."""
     from io import BytesIO
 
-    from rosbags.interfaces import Connection, ConnectionExtRosbag1
+    from rosbags.interfaces import (
+        Connection,
+        ConnectionExtRosbag1,
+        MessageDefinition,
+        MessageDefinitionFormat,
+    )
     from rosbags.rosbag1.reader import Header, RecordType, read_bytes, read_uint32
 
     def records(bio, size):
@@ -244,7 +271,10 @@ def _scan_bag(path: Path, strict: bool = False):
             id=header.get_uint32("conn"),
             topic=header.get_string("topic"),
             msgtype=msgtype,
-            msgdef=None,
+            msgdef=MessageDefinition(
+                MessageDefinitionFormat.MSG,
+                fields.get_string("message_definition") if "message_definition" in fields else "",
+            ),
             digest=fields.get_string("md5sum"),
             msgcount=0,
             ext=ConnectionExtRosbag1(callerid=None, latching=None),
