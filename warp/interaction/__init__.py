@@ -16,7 +16,9 @@ from warp.interaction.grasp import (
     GraspDemo,
     GraspDemoConfig,
     GraspTransferConfig,
+    GripperGeometry,
     close_fingers,
+    gripper_geometry,
     rank_grasps,
 )
 from warp.interaction.place import (
@@ -33,11 +35,13 @@ __all__ = [
     "GraspDemo",
     "GraspDemoConfig",
     "GraspTransferConfig",
+    "GripperGeometry",
     "PlaceDemo",
     "PlaceDemoConfig",
     "best_place_demos",
     "close_fingers",
     "grasp_demos",
+    "gripper_geometry",
     "load_demo",
     "load_demos",
     "place_demos",

@@ -14,7 +14,6 @@ closing along +-y; the finger at +y is "left" (side +1), the one at -y "right" (
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -49,6 +48,63 @@ class GraspTransferConfig:
     table_tolerance: float = 0.003  # gripper may dip this far below the table plane
     max_up_approach: float = 0.17  # approach . up above this (from below) is unreachable
     penalty: float = 0.1  # score factor for a collision or an unreachable pose
+
+
+@dataclass(frozen=True)
+class GripperGeometry:
+    """A gripper's collision mesh as a linear function of the opening (fast to re-pose).
+
+    Built once per gripper from `gripper.meshes(w)` at two openings: every vertex moves
+    linearly with the width (fingers translate), so the mesh at any width is
+    `vertices + (width - max_width) * motion` without rebuilding a trimesh. For a
+    gripper whose mesh changes topology with the width, `motion` is None and
+    `gripper.meshes(width)` is called each time.
+    """
+
+    gripper: Any
+    name: str
+    max_width: float
+    vertices: np.ndarray  # (V, 3) float64 at max_width
+    faces: np.ndarray  # (F, 3) int64
+    motion: np.ndarray | None  # (V, 3) d vertex / d width
+
+    def mesh_arrays(self, width: float) -> tuple[np.ndarray, np.ndarray]:
+        """(vertices, faces) of palm + fingers opened to `width`, gripper frame."""
+        if self.motion is None:
+            m = self.gripper.meshes(width)
+            return np.asarray(m.vertices, dtype=np.float64), np.asarray(m.faces)
+        return self.vertices + (width - self.max_width) * self.motion, self.faces
+
+    def finger_inner_points(self, width: float, n: int) -> np.ndarray:
+        return self.gripper.finger_inner_points(width, n)
+
+    def meshes(self, width: float) -> Any:
+        return self.gripper.meshes(width)
+
+
+def gripper_geometry(gripper: Any) -> GripperGeometry:
+    """The `GripperGeometry` of a `warp.gripper.Gripper` (returned as is if it is one)."""
+    if isinstance(gripper, GripperGeometry):
+        return gripper
+    w0 = float(gripper.max_width)
+    w1 = 0.5 * w0
+    m0, m1 = gripper.meshes(w0), gripper.meshes(w1)
+    v0 = np.asarray(m0.vertices, dtype=np.float64)
+    v1 = np.asarray(m1.vertices, dtype=np.float64)
+    motion = None
+    if v0.shape == v1.shape and np.array_equal(np.asarray(m0.faces), np.asarray(m1.faces)):
+        motion = (v1 - v0) / (w1 - w0)
+        check = np.asarray(gripper.meshes(0.0).vertices, dtype=np.float64)
+        if check.shape != v0.shape or np.abs(v0 - w0 * motion - check).max() > 1e-6:
+            motion = None  # not linear in the width
+    return GripperGeometry(
+        gripper=gripper,
+        name=str(getattr(gripper, "name", "gripper")),
+        max_width=w0,
+        vertices=v0,
+        faces=np.asarray(m0.faces, dtype=np.int64),
+        motion=motion,
+    )
 
 
 def close_fingers(
@@ -200,6 +256,8 @@ class GraspDemo:
     ) -> Grasp:
         """The demo's grasp on a new fit of the same category (world frame).
 
+        `gripper`: a `warp.gripper.Gripper`, or its `gripper_geometry(gripper)` made once
+        (faster when transferring many demos; `rank_grasps` does that).
         `cloud`: observed world points that the open gripper must not swallow (the
         object's own cloud and its neighbours'); `up`: world up vector, enables the
         reachability term; `table`: `(normal, offset)` of the support plane
@@ -309,18 +367,27 @@ def _collisions(
     """(object, observed cloud, table) collisions of the gripper opened to `open_width`."""
     import open3d as o3d
 
-    mesh = gripper.meshes(open_width)
-    verts = np.asarray(mesh.vertices, dtype=np.float64)
+    verts, faces = gripper_geometry(gripper).mesh_arrays(open_width)
     lo, hi = verts.min(axis=0) - 1e-3, verts.max(axis=0) + 1e-3
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(
         o3d.core.Tensor(verts.astype(np.float32)),
-        o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
+        o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)),
     )
     T_g_w = inverse(T_world_gripper)
 
+    centre_w = (T_world_gripper[:3, :3] @ (0.5 * (lo + hi)) + T_world_gripper[:3, 3]).astype(
+        np.float32
+    )
+    radius2 = float(np.sum((0.5 * (hi - lo)) ** 2))
+
     def n_inside(points: np.ndarray) -> int:
-        p = transform_points(T_g_w, points)
+        pts = np.asarray(points, dtype=np.float32)
+        d = pts - centre_w  # cheap bounding-sphere cut before the exact test
+        near = np.einsum("ij,ij->i", d, d) <= radius2
+        if not near.any():
+            return 0
+        p = transform_points(T_g_w, pts[near])
         box = np.all((p >= lo) & (p <= hi), axis=1)
         if not box.any():
             return 0
@@ -354,22 +421,13 @@ def rank_grasps(
     Demos that cannot be transferred (another model's indices) are skipped.
     """
     out = []
+    geo = gripper_geometry(gripper)
     for demo in demos:
         if demo.category != fit.category:
             continue
         try:
-            out.append(demo.transfer(fit, gripper, cloud=cloud, up=up, table=table, config=config))
+            out.append(demo.transfer(fit, geo, cloud=cloud, up=up, table=table, config=config))
         except WarpError:
             continue
     out.sort(key=lambda g: (not g.collision_free, -g.score))
     return out
-
-
-def time_transfer(demo: GraspDemo, fit: ShapeFit, gripper: Any, repeats: int = 50) -> float:
-    """Median seconds of one `demo.transfer(fit, gripper)` (for benchmarks)."""
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        demo.transfer(fit, gripper)
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
