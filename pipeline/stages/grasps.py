@@ -69,7 +69,7 @@ def build(config: PipelineConfig) -> GraspStage | None:
     """The stage, or None when grasps are off or the demo folder holds no grasp demos."""
     if not getattr(config, "grasps", True):
         return None
-    from warp.interaction import grasp_demos, shipped_demos_dir
+    from warp.interaction import grasp_demos, gripper_geometry, shipped_demos_dir
 
     directory = config.grasp_demos_dir
     if directory is None and not shipped_demos_dir().is_dir():
@@ -81,5 +81,5 @@ def build(config: PipelineConfig) -> GraspStage | None:
         return None
     from warp.gripper import load_gripper
 
-    gripper = load_gripper(getattr(config, "gripper", None) or "panda")
+    gripper = gripper_geometry(load_gripper(getattr(config, "gripper", None) or "panda"))
     return GraspStage(demos={k: tuple(v) for k, v in by_category.items()}, gripper=gripper)
