@@ -165,7 +165,7 @@ class McapSource:
             if str(exc).startswith(self.label):
                 raise
             raise RecordingError(f"{self.label}: {exc}") from None
-        except _mcap_errors() as exc:
+        except Exception as exc:  # decompressors and parsers raise assorted types
             raise RecordingError(
                 f"{self.label}: truncated or corrupt MCAP ({type(exc).__name__}: "
                 f"{str(exc).splitlines()[0] if str(exc) else 'unexpected end'}); "
@@ -176,13 +176,14 @@ class McapSource:
         from mcap.reader import make_reader
 
         if self._summary() is not None:
-            yield from make_reader(f).iter_messages(topics=sorted(topics), log_time_order=True)
+            reader = make_reader(f, validate_crcs=True)
+            yield from reader.iter_messages(topics=sorted(topics), log_time_order=True)
             return
         from mcap.records import Channel, Message, Schema
         from mcap.stream_reader import StreamReader
 
         schemas, channels = {}, {}
-        for rec in StreamReader(f).records:
+        for rec in StreamReader(f, validate_crcs=True).records:
             if isinstance(rec, Schema):
                 schemas[rec.id] = rec
             elif isinstance(rec, Channel):

@@ -11,7 +11,7 @@ from recordings.errors import RecordingError
 from recordings.frame import Frame
 from recordings.messages import TfMsg
 from recordings.tf import TfBuffer
-from recordings.topics import TF, CameraTopics, camera_from_triple, discover
+from recordings.topics import GT_MASK_TOPIC, TF, CameraTopics, camera_from_triple, discover
 
 DEFAULT_SYNC_TOLERANCE_S = 0.025
 
@@ -206,6 +206,9 @@ class Recording:
                 (mains if k == 0 else others[k - 1]).extend(got)
         except RecordingError as exc:
             error = error or exc
+        if error is not None and GT_MASK_TOPIC in kinds:
+            # cut off mid-frame: a frame whose ground truth was lost is not complete
+            mains[:] = [p for p in mains if p.gt_mask is not None and p.gt_objects is not None]
         for out in self._ready(mains, others, assemblers, final=True):
             yield index, out[0].t_ns, out
             index += 1
@@ -242,7 +245,6 @@ class Recording:
     # -- description -----------------------------------------------------------------
     def info(self) -> RecordingInfo:
         from recordings.folders import FolderSource
-        from recordings.topics import GT_MASK_TOPIC
 
         src = self.source
         if isinstance(src, FolderSource):

@@ -183,13 +183,15 @@ def write_ros2_mcap(
     prefix: str = "/camera/camera",
     frame_id: str = CAMERA_FRAME,
     world_frame: str = WORLD_FRAME,
+    chunk_size: int = 1 << 20,
 ) -> Path:
     """Write frames as ROS 2 messages: a bare MCAP file when `path` ends in `.mcap`,
     else a rosbag2 folder (metadata.yaml + MCAP storage) written by `rosbags`.
 
     `compressed` uses CompressedImage (`color_format` "png" or "jpeg") and
     compressedDepth; `depth_format` is "16UC1" (mm) or "32FC1" (m; inverse-depth
-    quantised when compressed). Returns the path written. A failure midway leaves
+    quantised when compressed); `chunk_size` is the MCAP chunk size in bytes (bare
+    files). Returns the path written. A failure midway leaves
     the frames written so far in a readable file.
     """
     if color_format not in ("png", "jpeg") or depth_format not in ("16UC1", "32FC1"):
@@ -200,6 +202,7 @@ def write_ros2_mcap(
         "color_format": color_format,
         "depth_format": depth_format,
         "world_frame": world_frame,
+        "chunk_size": int(chunk_size),
     }
     m = _Ros2Messages()
     if path.suffix == ".mcap":
@@ -214,7 +217,7 @@ def _write_bare_ros2(path: Path, frames, m, prefix, frame_id, opts) -> Path:
     channels: dict[str, int] = {}
     schemas: dict[str, int] = {}
     with open(path, "wb") as f:
-        writer = Writer(f, compression=CompressionType.ZSTD)
+        writer = Writer(f, chunk_size=opts["chunk_size"], compression=CompressionType.ZSTD)
         writer.start(profile="ros2", library="iw")
         try:
             for frame in frames:
