@@ -24,6 +24,7 @@ from pipeline.clouds import (
     CloudConfig,
     clean_object_cloud,
     dbscan_labels,
+    statistical_outliers,
     transform_points,
     voxel_downsample,
 )
@@ -44,12 +45,16 @@ class GeometricDetection(Detection):
 class ClusterParams:
     """How clusters above the table are found (metres)."""
 
-    min_height: float = 0.008  # above the plane
+    min_height: float = 0.008  # above the local table surface
+    surface_cell: float = 0.05  # grid of the local table height (see `_surface_offset`)
+    surface_band: float = 0.025  # points this close to the plane sample the local surface
     max_height: float = 0.45
     voxel: float = 0.005
-    eps: float = 0.015
+    eps: float = 0.01
     min_points: int = 10
-    min_cluster_points: int = 40  # after voxels
+    min_cluster_points: int = 60  # after voxels
+    min_object_height: float = 0.02
+    min_object_extent: float = 0.03
     max_base_height: float = 0.05  # a cluster's lowest point must be this close to the table
     max_extent: float = 0.45
     hull_margin: float = 0.0  # clusters must stand inside the table inliers' 2-D hull
@@ -107,32 +112,42 @@ def find_clusters(
     """Object candidates standing on `table`, seen by the frame's own camera."""
     scene = scene_cloud(_single_view(frame), min_depth=cloud.min_depth, max_depth=cloud.max_depth)
     pts, pix = scene.points, scene.pixel
-    h = table.distance(pts)
-    keep = (h > params.min_height) & (h < params.max_height)
     T_table_world = np.linalg.inv(plane_frame(table))
+    keep = np.abs(table.distance(pts)) < params.max_height
+    pts, pix = pts[keep], pix[keep]
+    local = transform_points(T_table_world, pts)
+    h = local[:, 2].astype(np.float64)
     if table.inliers is not None and len(table.inliers) >= 3:
-        hull = Delaunay(transform_points(T_table_world, table.inliers)[:, :2])
-        inside = np.zeros(len(pts), dtype=bool)
-        idx = np.nonzero(keep)[0]
-        xy = transform_points(T_table_world, pts[idx])[:, :2]
-        inside[idx] = hull.find_simplex(xy) >= 0
-        keep &= inside
+        inl = transform_points(T_table_world, table.inliers)
+        near_plane = local[np.abs(h) < params.surface_band]
+        h = h - _surface_offset(near_plane, local[:, :2], params.surface_cell)
+        inside = Delaunay(inl[:, :2]).find_simplex(local[:, :2]) >= 0
+    else:
+        inside = np.ones(len(pts), dtype=bool)
+    keep = inside & (h > params.min_height) & (h < params.max_height)
     pts, pix = pts[keep], pix[keep]
     if len(pts) < params.min_cluster_points:
         return []
     sparse = voxel_downsample(pts, params.voxel)
+    # Flying pixels along depth edges bridge neighbouring objects: drop them first.
+    sparse = sparse[statistical_outliers(sparse, cloud.outlier_neighbors, cloud.outlier_std)]
     labels = dbscan_labels(sparse, params.eps, params.min_points)
+    counts = np.bincount(labels[labels >= 0]) if np.any(labels >= 0) else np.zeros(0, int)
+    big = np.nonzero(counts >= params.min_cluster_points)[0]
+    if len(big) == 0:
+        return []
     # Every above-table pixel joins the cluster of its nearest voxel point (within eps):
     # the masks are then exactly the object's pixels, not a splat of projected points.
-    dist, nearest = cKDTree(sparse).query(pts, k=1)
-    pixel_label = np.where(dist <= params.eps, labels[nearest], -1)
+    dist, nearest = cKDTree(sparse).query(pts, k=1, distance_upper_bound=params.eps)
+    near = np.isfinite(dist)
+    pixel_label = np.full(len(pts), -1, dtype=np.int64)
+    pixel_label[near] = labels[nearest[near]]
+    order = np.argsort(pixel_label, kind="stable")
+    bounds = np.searchsorted(pixel_label[order], [big, big + 1])
     H, W = frame.depth.shape
     out = []
-    for lab in np.unique(labels[labels >= 0]):
-        n_sparse = int(np.sum(labels == lab))
-        if n_sparse < params.min_cluster_points:
-            continue
-        sel = pixel_label == lab
+    for lab_i in range(len(big)):
+        sel = order[bounds[0][lab_i] : bounds[1][lab_i]]
         cp = pts[sel]
         local = transform_points(T_table_world, cp)
         height = float(np.percentile(local[:, 2], 99))
@@ -140,13 +155,33 @@ def find_clusters(
         ext = _horizontal_extents(local[:, :2])
         if base > params.max_base_height or height > params.max_height:
             continue
-        if ext[0] > params.max_extent:
+        if ext[0] > params.max_extent or ext[0] < params.min_object_extent:
+            continue
+        if height < params.min_object_height:
             continue
         mask = np.zeros(H * W, dtype=bool)
         mask[pix[sel]] = True
         out.append(Cluster(points=cp, mask=mask.reshape(H, W), height=height, extents=ext))
     out.sort(key=lambda c: -len(c.points))
     return out
+
+
+def _surface_offset(surface_local: np.ndarray, xy: np.ndarray, cell: float) -> np.ndarray:
+    """Height of the real table surface above the fitted plane under each `xy` (table frame).
+
+    Real tables sag and depth cameras bend large planes by a centimetre or more; the
+    median height of the points within `surface_band` of the plane, per `cell`-sized
+    square,, taken from the nearest square, follows
+    that so that the table around an object is not mistaken for part of it.
+    """
+    keys = np.floor(surface_local[:, :2] / cell).astype(np.int64)
+    uniq, inverse = np.unique(keys, axis=0, return_inverse=True)
+    inverse = inverse.reshape(-1)
+    order = np.argsort(inverse, kind="stable")
+    splits = np.searchsorted(inverse[order], np.arange(1, len(uniq)))
+    heights = np.array([np.median(g) for g in np.split(surface_local[order, 2], splits)])
+    _, nearest = cKDTree((uniq + 0.5) * cell).query(xy, k=1)
+    return heights[nearest]
 
 
 def _single_view(frame: Frame) -> Frame:

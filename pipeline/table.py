@@ -24,8 +24,11 @@ class TableConfig:
     iterations: int = 500
     voxel: float = 0.01  # the scene is downsampled to this before RANSAC
     max_points: int = 30000
-    max_planes: int = 3  # candidate planes peeled off the scene, largest first
-    min_inlier_fraction: float = 0.08  # of the downsampled scene, for a plane to count
+    max_planes: int = 4  # candidate planes peeled off the scene, largest first
+    min_inlier_fraction: float = 0.05  # of the downsampled scene, for a plane to count
+    nearer_fraction: float = (
+        0.1  # a nearer parallel plane wins with this share of the best's inliers
+    )
     parallel_deg: float = 15.0  # planes this close in angle are "the same orientation"
     max_tilt_deg: float = 65.0  # table normal vs. `_reference_up`
     min_depth: float = 0.1
@@ -103,7 +106,8 @@ def fit_table(
     Up to `max_planes` planes are peeled off with open3d's RANSAC. Candidates must hold
     `min_inlier_fraction` of the scene and face the camera within `max_tilt_deg` of
     `reference_up`. Of candidates of the same orientation (a table and the floor below
-    it) the one nearest the camera wins; otherwise the one with the most inliers.
+    it) the one nearest the camera wins if it holds `nearer_fraction` of the
+    largest one's inliers; otherwise the one with the most inliers.
     """
     import open3d as o3d
 
@@ -146,7 +150,7 @@ def fit_table(
     for n, d, inl in candidates:
         same_way = abs(float(n @ best[0])) >= cos_parallel
         nearer = float(n @ camera_world + d) < float(best[0] @ camera_world + best[1])
-        if same_way and nearer and len(inl) >= 0.25 * len(best[2]):
+        if same_way and nearer and len(inl) >= config.nearer_fraction * len(best[2]):
             best = (n, d, inl)
     n, d, inl = best
     return _refit(n, d, pts, config.distance)
