@@ -1,0 +1,143 @@
+"""Mug trees: a round base, a vertical post and 1-3 rising branches (capsules).
+
+The first branch points along +x in the canonical frame; the others are spread around
+the post. Branches are thin enough to pass through a procedural mug's handle.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from warp.procedural import _geometry as geo
+from warp.procedural._params import check, positive, uniform
+
+MAX_BRANCHES = 3
+
+
+@dataclass(frozen=True)
+class TreeParams:
+    """Base, post and branches. Only the first `n_branches` entries of each branch tuple are used.
+
+    Branch heights are fractions of the post height; elevations (radians above the
+    horizontal) and azimuths (radians about +z, 0 = +x) are per branch.
+    """
+
+    height: float = 0.32  # post top above z = 0, m
+    post_radius: float = 0.01
+    base_radius: float = 0.07
+    base_height: float = 0.015
+    n_branches: int = 2
+    branch_radius: float = 0.005
+    branch_length: tuple[float, ...] = (0.1, 0.09, 0.09)
+    branch_height: tuple[float, ...] = (0.75, 0.55, 0.65)
+    branch_elevation: tuple[float, ...] = (0.5, 0.45, 0.4)
+    branch_azimuth: tuple[float, ...] = (0.0, np.pi, np.pi / 2)
+    sections: int = 32
+
+    def __post_init__(self) -> None:
+        positive(
+            "tree",
+            height=self.height,
+            post_radius=self.post_radius,
+            base_radius=self.base_radius,
+            base_height=self.base_height,
+            branch_radius=self.branch_radius,
+        )
+        check(1 <= self.n_branches <= MAX_BRANCHES, "tree", "n_branches must be 1, 2 or 3")
+        for name in ("branch_length", "branch_height", "branch_elevation", "branch_azimuth"):
+            check(
+                len(getattr(self, name)) >= self.n_branches,
+                "tree",
+                f"{name} needs {self.n_branches} entries",
+            )
+        check(self.base_radius > 2 * self.post_radius, "tree", "base narrower than the post")
+        check(self.branch_radius < self.post_radius, "tree", "branches thicker than the post")
+        for i in range(self.n_branches):
+            check(
+                0.25 <= self.branch_height[i] <= 0.95,
+                "tree",
+                "branch_height must be in [0.25, 0.95]",
+            )
+            check(
+                0.0 <= self.branch_elevation[i] <= 1.2,
+                "tree",
+                "branch_elevation must be in [0, 1.2] rad",
+            )
+            check(
+                self.branch_length[i] > 2 * self.post_radius,
+                "tree",
+                "branch shorter than the post width",
+            )
+            tip = self.branch_height[i] * self.height + self.branch_length[i] * np.sin(
+                self.branch_elevation[i]
+            )
+            check(tip <= 1.5 * self.height, "tree", "branch reaches far above the post")
+        check(self.sections >= 8, "tree", "sections must be >= 8")
+
+    @classmethod
+    def sample(cls, rng: np.random.Generator) -> TreeParams:
+        n = int(rng.integers(1, MAX_BRANCHES + 1))
+        # Heights are drawn from separate bands so branches do not cross each other.
+        bands = rng.permutation(MAX_BRANCHES)
+        heights = tuple(float(0.5 + 0.13 * b + rng.uniform(0.0, 0.1)) for b in bands)
+        spread = 2 * np.pi / n
+        azimuths = tuple(
+            0.0 if i == 0 else float(i * spread + rng.uniform(-0.35, 0.35))
+            for i in range(MAX_BRANCHES)
+        )
+        return cls(
+            height=uniform(rng, 0.25, 0.38),
+            post_radius=uniform(rng, 0.008, 0.013),
+            base_radius=uniform(rng, 0.06, 0.09),
+            base_height=uniform(rng, 0.01, 0.02),
+            n_branches=n,
+            branch_radius=uniform(rng, 0.0035, 0.0065),
+            branch_length=tuple(float(v) for v in rng.uniform(0.08, 0.12, MAX_BRANCHES)),
+            branch_height=heights,
+            branch_elevation=tuple(float(v) for v in rng.uniform(0.26, 0.7, MAX_BRANCHES)),
+            branch_azimuth=azimuths,
+        )
+
+    def branch_segments(self) -> np.ndarray:
+        """(n_branches, 2, 3) start (on the post axis) and tip centre of each branch."""
+        segs = []
+        for i in range(self.n_branches):
+            start = np.array([0.0, 0.0, self.branch_height[i] * self.height])
+            el, az = self.branch_elevation[i], self.branch_azimuth[i]
+            direction = np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
+            segs.append([start, start + self.branch_length[i] * direction])
+        return np.asarray(segs)
+
+
+def _capsule(a: np.ndarray, b: np.ndarray, radius: float, sections: int) -> trimesh.Trimesh:
+    """A capsule of the given radius with its cap centres at a and b."""
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    cap = trimesh.creation.capsule(height=length, radius=radius, count=[sections, sections // 2])
+    # trimesh 5's capsule is centred on the origin along z (whatever its docstring says);
+    # align +z to the axis and move the centre to the segment midpoint.
+    cap.apply_translation(-cap.bounds.mean(axis=0))
+    T = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis / length)
+    T[:3, 3] = (a + b) / 2.0
+    cap.apply_transform(T)
+    return cap
+
+
+def build_tree(p: TreeParams) -> trimesh.Trimesh:
+    """Watertight mug tree: base, post and branches unioned with manifold3d."""
+    base = trimesh.creation.cylinder(
+        radius=p.base_radius, height=p.base_height, sections=p.sections * 2
+    )
+    base.apply_translation([0.0, 0.0, p.base_height / 2.0])
+    post_h = p.height - p.base_height / 2.0
+    post = trimesh.creation.cylinder(radius=p.post_radius, height=post_h, sections=p.sections)
+    post.apply_translation([0.0, 0.0, p.base_height / 2.0 + post_h / 2.0])
+    parts = [base, post]
+    for a, b in p.branch_segments():
+        parts.append(_capsule(a, b, p.branch_radius, p.sections))
+    mesh = geo.union(parts)
+    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=0.03)
+    return geo.finish(trimesh.Trimesh(vertices=v, faces=f))
