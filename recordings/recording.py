@@ -9,7 +9,7 @@ from pathlib import Path
 from recordings.assemble import CameraAssembler, Pair, build_frame
 from recordings.errors import RecordingError
 from recordings.frame import Frame
-from recordings.messages import TfMsg
+from recordings.messages import ImageMsg, InfoMsg, TfMsg
 from recordings.tf import TfBuffer
 from recordings.topics import GT_MASK_TOPIC, TF, CameraTopics, camera_from_triple, discover
 
@@ -184,7 +184,9 @@ class Recording:
         index = 0
         error: RecordingError | None = None
         try:
-            for topic, _log_t, msg in self.source.messages(wanted):
+            for topic, log_t, msg in self.source.messages(wanted):
+                if isinstance(msg, ImageMsg | InfoMsg) and msg.stamp_ns == 0:
+                    msg = replace(msg, stamp_ns=int(log_t))  # unstamped: use log time
                 if isinstance(msg, TfMsg):
                     for tr in msg.transforms:
                         tf.add(tr.parent, tr.child, tr.stamp_ns, tr.T_parent_child, msg.static)

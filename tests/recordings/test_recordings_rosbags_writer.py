@@ -338,3 +338,32 @@ def test_unregistered_depth_aligned_from_info_and_tf(tmp_path, frame_factory):
     # a fronto-parallel plane 0.8 m from the depth camera is 0.9 m from the colour camera
     centre = d[10:-10, 10:-10]
     assert np.median(centre[centre > 0]) == pytest.approx(0.9, abs=1e-4)
+
+
+def test_rosbag2_sqlite3_storage(tmp_path, frame_factory):
+    frames = frame_factory(2, gt=False)
+    with Writer(tmp_path / "db", version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        conns = {}
+        for i, f in enumerate(frames):
+            t = f.t_ns
+            msgs = [
+                (f"{RS}/color/image_raw", image(t, f.color, "rgb8")),
+                (
+                    f"{RS}/aligned_depth_to_color/image_raw/compressedDepth",
+                    compressed(t, cdepth16(f.depth), "16UC1; compressedDepth png"),
+                ),
+                (f"{RS}/color/camera_info", camera_info(t, f.K, f.width, f.height)),
+                ("/tf", tf_msg(t, [("world", OPTICAL, T_world_link(i))])),
+            ]
+            for topic, msg in msgs:
+                if topic not in conns:
+                    conns[topic] = w.add_connection(topic, msg.__msgtype__, typestore=TS)
+                w.write(conns[topic], t, bytes(TS.serialize_cdr(msg, msg.__msgtype__)))
+    with open_recording(tmp_path / "db") as rec:
+        assert rec.format == "rosbag2"
+        assert rec.info().frame_count == 2
+        got = list(rec)
+    assert len(got) == 2
+    np.testing.assert_array_equal(got[1].color, frames[1].color)
+    np.testing.assert_allclose(got[1].depth, frames[1].depth, atol=1e-6)
+    np.testing.assert_allclose(got[1].T_world_camera, T_world_link(1), atol=1e-9)
