@@ -48,7 +48,15 @@ def _sibling_info(image_topic: str, infos: list[str]) -> str | None:
         if name in infos:
             return name
     same_dir = [t for t in infos if posixpath.dirname(t) == base]
-    return same_dir[0] if len(same_dir) == 1 else None
+    if len(same_dir) == 1:
+        return same_dir[0]
+    # RealSense Viewer bags: /device_0/sensor_1/Color_0/{image/data, info/camera_info}
+    stream = posixpath.dirname(base)
+    if stream not in ("", "/"):
+        under = [t for t in infos if t.startswith(stream + "/")]
+        if len(under) == 1:
+            return under[0]
+    return None
 
 
 def _is_depthish(topic: str) -> bool:
