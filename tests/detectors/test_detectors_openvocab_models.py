@@ -200,3 +200,37 @@ def test_hybrid_keeps_only_what_stands_on_the_table(tiny_models, tabletop_frame)
         assert any(not (d.mask & ~c).any() for c in clusters)
     assert dets, "the tiny OWLv2's patch-grid boxes cover the rendered objects"
     assert _same(det.detect_batch([frame])[0], dets)
+
+
+@pytest.mark.slow
+def test_hub_ids_load_from_the_local_cache_only(tiny_models, tmp_path):
+    """A hub id resolves to its snapshot in the local HF cache (the default model ids)."""
+    import os
+    import shutil
+    import subprocess
+    import sys
+
+    cache = tmp_path / "hub"
+    for repo, src in (
+        ("google/owlv2-base-patch16-ensemble", tiny_models["owlv2"]),
+        ("facebook/sam-vit-base", tiny_models["sam"]),
+    ):
+        base = cache / ("models--" + repo.replace("/", "--"))
+        shutil.copytree(src, base / "snapshots" / ("0" * 40))
+        (base / "refs").mkdir()
+        (base / "refs" / "main").write_text("0" * 40)
+    code = (
+        "from detectors.owlv2 import Owlv2Detector\n"
+        "from detectors.base import DetectorConfig\n"
+        "d = Owlv2Detector(DetectorConfig(prompts=('mug',)))\n"
+        "print(d.loaded.path.parent.parent.name, d.sam.loaded.path.parent.parent.name)\n"
+    )
+    env = {**os.environ, "HF_HUB_CACHE": str(cache), "HF_HUB_OFFLINE": "1"}
+    res = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
+    )
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == [
+        "models--google--owlv2-base-patch16-ensemble",
+        "models--facebook--sam-vit-base",
+    ]
