@@ -1,0 +1,127 @@
+"""Interaction-warping speed: grasp and placement transfer after the fits.
+
+For every shipped demo, the demo is transferred to fits of its category model at
+random latents (drawn from the PCA variances), scales and poses, and the seconds
+per transfer are measured (median and p90 over `--repeats` fits). A grasp transfer
+is everything `GraspDemo.transfer` does: Kabsch, finger opening, and the score
+with the collision checks against the fitted object (and, with `--cloud`, against
+an observed cloud of 20k points and the table). A placement transfer is
+`PlaceDemo.transfer`: re-anchoring the virtual points and Kabsch.
+
+Targets: grasp <= 5 ms, placement <= 2 ms (paper: 10 ms and 3 ms).
+
+    python benchmarks/interaction_bench.py [--repeats 200] [--json benchmarks/results/interaction.json]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+
+
+def random_fit(model, rng: np.random.Generator):
+    """A fit of `model` at a random latent, scale and yaw + translation."""
+    from warp.interaction.fits import canonical_fit
+
+    sd = np.sqrt(np.maximum(np.asarray(model.pca_variances, dtype=np.float64), 0.0))
+    latent = (rng.normal(size=sd.shape) * sd).astype(np.float32)
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+    T[:3, 3] = rng.uniform(-0.3, 0.3, size=3) * [1, 1, 0]
+    scale = rng.uniform(0.9, 1.1, size=3).astype(np.float32)
+    return canonical_fit(model, T, latent=latent, scale=scale)
+
+
+def stats(seconds: list[float]) -> dict:
+    ms = np.asarray(seconds) * 1000.0
+    return {"median_ms": float(np.median(ms)), "p90_ms": float(np.percentile(ms, 90)), "n": len(ms)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=200)
+    parser.add_argument("--demos", type=Path, default=None, help="demo folder (default: shipped)")
+    parser.add_argument("--gripper", default="panda")
+    parser.add_argument("--cloud", action="store_true", help="also score against a 20k cloud")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", type=Path, default=REPO / "benchmarks/results/interaction.json")
+    args = parser.parse_args(argv)
+    from warp.gripper import load_gripper
+    from warp.interaction import GraspDemo, PlaceDemo, load_demos
+    from warp.model import load_model
+
+    rng = np.random.default_rng(args.seed)
+    gripper = load_gripper(args.gripper)
+    demos = load_demos(args.demos)
+    models: dict = {}
+
+    def model(cat: str):
+        if cat not in models:
+            models[cat] = load_model(cat)
+        return models[cat]
+
+    results: dict = {"grasp": {}, "placement": {}}
+    for demo in demos:
+        if isinstance(demo, GraspDemo):
+            m = model(demo.category)
+            fits = [random_fit(m, rng) for _ in range(args.repeats)]
+            table = (np.array([0.0, 0.0, 1.0]), 0.0)
+            cloud = None
+            times, free = [], 0
+            for fit in fits:
+                if args.cloud:
+                    idx = rng.choice(len(fit.points), size=20000)
+                    cloud = fit.points[idx] + rng.normal(scale=1e-3, size=(20000, 3))
+                demo.transfer(fit, gripper)  # warm caches of the first call's imports
+                t0 = time.perf_counter()
+                g = demo.transfer(fit, gripper, cloud=cloud, table=table)
+                times.append(time.perf_counter() - t0)
+                free += int(g.collision_free)
+            results["grasp"][demo.name] = {
+                **stats(times),
+                "category": demo.category,
+                "collision_free_fraction": free / len(fits),
+            }
+        elif isinstance(demo, PlaceDemo):
+            cm, pm = model(demo.child_category), model(demo.parent_category)
+            pairs = [(random_fit(cm, rng), random_fit(pm, rng)) for _ in range(args.repeats)]
+            times = []
+            for child, parent in pairs:
+                t0 = time.perf_counter()
+                demo.transfer(child, parent)
+                times.append(time.perf_counter() - t0)
+            results["placement"][demo.name] = stats(times)
+        print(f"{demo.name}: {stats(times)['median_ms']:.2f} ms median", file=sys.stderr)
+
+    all_g = [v["median_ms"] for v in results["grasp"].values()]
+    all_p = [v["median_ms"] for v in results["placement"].values()]
+    out = {
+        "benchmark": "interaction_transfer",
+        "targets_ms": {"grasp": 5.0, "placement": 2.0},
+        "paper_ms": {"grasp": 10.0, "placement": 3.0},
+        "worst_median_ms": {"grasp": max(all_g, default=None), "placement": max(all_p, default=None)},
+        "with_cloud": bool(args.cloud),
+        "repeats": args.repeats,
+        "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        **results,
+    }
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(out, indent=2) + "\n")
+    print(json.dumps(out["worst_median_ms"]), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
