@@ -28,6 +28,7 @@ def procedural_scene(
     noise: bool = True,
     width: int = 640,
     height: int = 480,
+    progress: bool = False,
 ) -> list[Frame]:
     """Frames of procedural category instances (`warp.procedural.make_mesh`, one seeded
     instance per name) placed without overlap on the table with random yaw."""
@@ -39,7 +40,13 @@ def procedural_scene(
     meshes = [(name, make_mesh(name, seed=seed * 1000 + k)) for k, name in enumerate(objects)]
     placed = place_on_table(meshes, seed=seed)
     return render_tabletop(
-        placed, n_frames=n_frames, width=width, height=height, seed=seed, noise=noise
+        placed,
+        n_frames=n_frames,
+        width=width,
+        height=height,
+        seed=seed,
+        noise=noise,
+        progress=progress,
     )
 
 

@@ -149,7 +149,7 @@ def decode_compressed_depth(fmt: str, data) -> np.ndarray:
 def encode_png(arr: np.ndarray) -> bytes:
     """Lossless PNG bytes of an HxW (8/16-bit) or HxWx3 RGB uint8 array."""
     img = arr[..., ::-1] if arr.ndim == 3 else arr
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [cv2.IMWRITE_PNG_COMPRESSION, 6])
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), [cv2.IMWRITE_PNG_COMPRESSION, 3])
     if not ok:
         raise RecordingError("PNG encoding failed")
     return buf.tobytes()

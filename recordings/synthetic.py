@@ -212,11 +212,13 @@ def render_tabletop(
     table: TableConfig = TableConfig(),
     noise_config: NoiseConfig = NoiseConfig(),
     camera_poses: Sequence[np.ndarray] | None = None,
+    progress: bool = False,
 ) -> list[Frame]:
     """Render RGB-D frames of `objects` on a table, with ground truth.
 
     Returns `n_frames` Frames (or one per `camera_poses`) whose `ground_truth` holds
     the instance mask (from the noiseless render), ids, labels, poses and scales.
+    `progress` shows a progress bar over frames.
     """
     import open3d as o3d
 
@@ -247,7 +249,9 @@ def render_tabletop(
     gt_poses = tuple(np.asarray(o.T_world_object, np.float64) for o in objects)
     gt_scales = tuple(np.asarray(o.scale, np.float64).reshape(3) for o in objects)
     frames = []
-    for i, T_wc in enumerate(poses):
+    from tqdm import tqdm
+
+    for i, T_wc in enumerate(tqdm(poses, desc="rendering", unit="frame", disable=not progress)):
         T_wc = np.asarray(T_wc, np.float64)
         dirs = d_cam.reshape(-1, 3) @ T_wc[:3, :3].T
         origins = np.broadcast_to(T_wc[:3, 3], dirs.shape)

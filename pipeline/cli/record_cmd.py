@@ -62,8 +62,17 @@ def synthetic(
         check_writable(out)
     elif out.exists():
         raise RecordingError(f"{out}: exists already; a rosbag2 folder is never overwritten")
+    import sys
+
+    show = not quiet and sys.stderr.isatty()
     scene = procedural_scene(
-        names, n_frames=frames, seed=seed, noise=noise, width=width, height=height
+        names,
+        n_frames=frames,
+        seed=seed,
+        noise=noise,
+        width=width,
+        height=height,
+        progress=show,
     )
     if fmt == "foxglove":
         write_foxglove_mcap(out, _progress(scene, quiet), compressed=compressed)

@@ -60,3 +60,38 @@ def frames() -> list[Frame]:
 @pytest.fixture
 def frame_factory():
     return make_frames
+
+
+def rewrite_ros2_mcap(src, dst, edit) -> None:
+    """Copy a ROS 2 MCAP, passing each deserialised message through
+    `edit(topic, index_on_topic, msg)` (edit in place; return False to drop it)."""
+    from mcap.reader import make_reader
+    from mcap.writer import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS2_HUMBLE)
+    counts: dict[str, int] = {}
+    with open(src, "rb") as fin, open(dst, "wb") as fout:
+        w = Writer(fout)
+        w.start(profile="ros2")
+        schemas, chans = {}, {}
+        for schema, channel, message in make_reader(fin).iter_messages():
+            if schema.id not in schemas:
+                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
+            if channel.id not in chans:
+                chans[channel.id] = w.register_channel(
+                    channel.topic, channel.message_encoding, schemas[schema.id]
+                )
+            msg = ts.deserialize_cdr(message.data, schema.name)
+            k = counts.get(channel.topic, 0)
+            counts[channel.topic] = k + 1
+            if edit(channel.topic, k, msg) is False:
+                continue
+            data = bytes(ts.serialize_cdr(msg, schema.name))
+            w.add_message(chans[channel.id], message.log_time, data, message.publish_time)
+        w.finish()
+
+
+@pytest.fixture
+def rewrite_mcap():
+    return rewrite_ros2_mcap

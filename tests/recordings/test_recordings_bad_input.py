@@ -97,3 +97,18 @@ def test_cli_prints_one_line_and_exit_2(tmp_path, frame_factory, capsys):
     assert main(["info", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert "bad.bag" in err and "\n" not in err
+
+
+def test_corrupt_png_in_mcap(tmp_path, frame_factory, rewrite_mcap):
+    frames = frame_factory(4)
+    path = write_ros2_mcap(tmp_path / "c.mcap", frames, compressed=True)
+
+    def cut_third_png(topic, k, msg):
+        if topic.endswith("/compressed") and k == 2:
+            msg.data = msg.data[: len(msg.data) // 3]
+
+    rewrite_mcap(path, tmp_path / "badpng.mcap", cut_third_png)
+    got, msg = _read_until_error(tmp_path / "badpng.mcap")
+    assert len(got) == 2
+    assert "badpng.mcap" in msg and "corrupt or truncated compressed image" in msg
+    assert "/camera/camera/color/image_raw/compressed" in msg and "\n" not in msg

@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from recordings import open_recording, write_foxglove_mcap, write_ros2_mcap
+from recordings import RecordingError, open_recording, write_foxglove_mcap, write_ros2_mcap
 
 
 def _check_same(a, b, depth_tol=1e-6, color_exact=True):
@@ -108,37 +108,28 @@ def test_multi_camera_views(tmp_path, frame_factory):
     assert all(not f.views for f in open_recording(path))
 
 
-def test_colour_depth_pairing_tolerance(tmp_path, frame_factory):
+def test_colour_depth_pairing_tolerance(tmp_path, frame_factory, rewrite_mcap):
     """Depth stamped 10 ms after colour pairs within the default tolerance, not within 5 ms."""
     frames = frame_factory(3)
     path = write_ros2_mcap(tmp_path / "a.mcap", frames)
-    # re-stamp the depth topic by rewriting the file with a shifted copy
-    from mcap.reader import make_reader
-    from mcap.writer import Writer
-    from rosbags.typesys import Stores, get_typestore
 
-    ts = get_typestore(Stores.ROS2_HUMBLE)
-    out = tmp_path / "shifted.mcap"
-    with open(path, "rb") as src, open(out, "wb") as dst:
-        w = Writer(dst)
-        w.start(profile="ros2")
-        schemas, chans = {}, {}
-        for schema, channel, message in make_reader(src).iter_messages():
-            if schema.id not in schemas:
-                schemas[schema.id] = w.register_schema(schema.name, schema.encoding, schema.data)
-            if channel.id not in chans:
-                chans[channel.id] = w.register_channel(
-                    channel.topic, channel.message_encoding, schemas[schema.id]
-                )
-            data = message.data
-            if "aligned_depth" in channel.topic:
-                msg = ts.deserialize_cdr(data, schema.name)
-                msg.header.stamp.nanosec += 10_000_000
-                data = bytes(ts.serialize_cdr(msg, schema.name))
-            w.add_message(chans[channel.id], message.log_time, data, message.publish_time)
-        w.finish()
-    assert len(list(open_recording(out))) == 3
-    from recordings import RecordingError
+    def shift_depth(topic, _k, msg):
+        if "aligned_depth" in topic:
+            msg.header.stamp.nanosec += 10_000_000
 
+    rewrite_mcap(path, tmp_path / "shifted.mcap", shift_depth)
+    assert len(list(open_recording(tmp_path / "shifted.mcap"))) == 3
     with pytest.raises(RecordingError, match="within 0.005 s"):
-        list(open_recording(out, sync_tolerance_s=0.005))
+        list(open_recording(tmp_path / "shifted.mcap", sync_tolerance_s=0.005))
+
+
+def test_colour_without_depth_is_skipped(tmp_path, frame_factory, rewrite_mcap):
+    frames = frame_factory(4)
+    path = write_ros2_mcap(tmp_path / "a.mcap", frames)
+
+    def drop_second_depth(topic, k, _msg):
+        return not ("aligned_depth" in topic and k == 1)
+
+    rewrite_mcap(path, tmp_path / "gap.mcap", drop_second_depth)
+    got = list(open_recording(tmp_path / "gap.mcap"))
+    assert [f.t_ns for f in got] == [frames[i].t_ns for i in (0, 2, 3)]
