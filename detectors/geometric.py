@@ -52,6 +52,9 @@ class ClusterParams:
     voxel: float = 0.005
     eps: float = 0.01
     min_points: int = 10
+    assign_radius: float = 0.015  # pixels join the nearest cluster point within this
+    edge_abs: float = 0.01  # depth jump (m) that makes a pixel an edge ...
+    edge_rel: float = 0.01  # ... plus this fraction of its depth
     min_cluster_points: int = 60  # after voxels
     min_object_height: float = 0.02
     min_object_extent: float = 0.03
@@ -125,10 +128,16 @@ def find_clusters(
     else:
         inside = np.ones(len(pts), dtype=bool)
     keep = inside & (h > params.min_height) & (h < params.max_height)
+    h = h[keep]
     pts, pix = pts[keep], pix[keep]
     if len(pts) < params.min_cluster_points:
         return []
-    sparse = voxel_downsample(pts, params.voxel)
+    # Pixels on depth edges (and the flying pixels there) bridge neighbouring objects:
+    # cluster without them; they join their nearest cluster below.
+    smooth = ~depth_edges(frame.depth, params.edge_abs, params.edge_rel).reshape(-1)[pix]
+    sparse = voxel_downsample(pts[smooth], params.voxel)
+    if len(sparse) < params.min_cluster_points:
+        return []
     # Flying pixels along depth edges bridge neighbouring objects: drop them first.
     sparse = sparse[statistical_outliers(sparse, cloud.outlier_neighbors, cloud.outlier_std)]
     labels = dbscan_labels(sparse, params.eps, params.min_points)
@@ -136,9 +145,10 @@ def find_clusters(
     big = np.nonzero(counts >= params.min_cluster_points)[0]
     if len(big) == 0:
         return []
-    # Every above-table pixel joins the cluster of its nearest voxel point (within eps):
+    # Every above-table pixel joins the cluster of its nearest voxel point (within
+    # `assign_radius`):
     # the masks are then exactly the object's pixels, not a splat of projected points.
-    dist, nearest = cKDTree(sparse).query(pts, k=1, distance_upper_bound=params.eps)
+    dist, nearest = cKDTree(sparse).query(pts, k=1, distance_upper_bound=params.assign_radius)
     near = np.isfinite(dist)
     pixel_label = np.full(len(pts), -1, dtype=np.int64)
     pixel_label[near] = labels[nearest[near]]
@@ -164,6 +174,21 @@ def find_clusters(
         out.append(Cluster(points=cp, mask=mask.reshape(H, W), height=height, extents=ext))
     out.sort(key=lambda c: -len(c.points))
     return out
+
+
+def depth_edges(depth: np.ndarray, abs_jump: float, rel_jump: float) -> np.ndarray:
+    """HxW bool: pixels whose depth differs from a 4-neighbour by more than
+    `abs_jump + rel_jump * depth` (or that border a pixel without depth)."""
+    d = np.asarray(depth, dtype=np.float32)
+    jump = np.zeros_like(d)
+    for axis in (0, 1):
+        diff = np.abs(np.diff(d, axis=axis))
+        lo = [slice(None)] * 2
+        hi = [slice(None)] * 2
+        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
+        jump[tuple(lo)] = np.maximum(jump[tuple(lo)], diff)
+        jump[tuple(hi)] = np.maximum(jump[tuple(hi)], diff)
+    return jump > abs_jump + rel_jump * d
 
 
 def _surface_offset(surface_local: np.ndarray, xy: np.ndarray, cell: float) -> np.ndarray:
@@ -254,8 +279,10 @@ class GeometricDetector:
         cats = shortlist(self.config.categories, cl.height, cl.extents[0], self.shortlist_size)
         if not self.use_fit:
             return cats[0], 0.5, None
-        from warp.fit import FitConfig, fit_shape
-
+        try:
+            from warp.fit import FitConfig, fit_shape
+        except ImportError:
+            return cats[0], 0.0, None
         pts = clean_object_cloud(cl.points, table, self.cloud, seed=seed)
         if len(pts) < self.cloud.min_points:
             return "unknown", 0.0, None
@@ -267,7 +294,14 @@ class GeometricDetector:
             device=self.config.device,
             seed=seed,
         )
-        fits = [fit_shape(self._model(c), pts, cfg) for c in cats]
+        fits = []
+        for c in cats:
+            try:
+                fits.append(fit_shape(self._model(c), pts, cfg))
+            except Exception:  # the fit stage refits and records the reason
+                continue
+        if not fits:
+            return cats[0], 0.0, None
         best = min(fits, key=lambda f: f.cost)
         if not np.isfinite(best.cost) or best.cost > self.unknown_cost:
             return "unknown", float(best.confidence), None
