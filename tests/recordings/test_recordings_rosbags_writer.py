@@ -9,7 +9,7 @@ import struct
 import cv2
 import numpy as np
 import pytest
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_typestore
 from scipy.spatial.transform import Rotation
 
@@ -124,6 +124,7 @@ def write_bag(
     info=True,
     depth_frame=OPTICAL,
     skip_depth=False,
+    compression=None,
 ):
     topics = {
         "color": f"{prefix}/color/image_raw" + ("/compressed" if color == "jpeg" else ""),
@@ -131,7 +132,10 @@ def write_bag(
         + ("/compressedDepth" if depth.startswith("cdepth") else ""),
         "info": f"{prefix}/color/camera_info",
     }
-    with Writer(path, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+    writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    if compression is not None:
+        writer.set_compression(compression, CompressionFormat.ZSTD)
+    with writer as w:
         conns = {}
 
         def put(topic, msg, t):
@@ -367,3 +371,13 @@ def test_rosbag2_sqlite3_storage(tmp_path, frame_factory):
     np.testing.assert_array_equal(got[1].color, frames[1].color)
     np.testing.assert_allclose(got[1].depth, frames[1].depth, atol=1e-6)
     np.testing.assert_allclose(got[1].T_world_camera, T_world_link(1), atol=1e-9)
+
+
+@pytest.mark.parametrize("mode", [CompressionMode.FILE, CompressionMode.MESSAGE])
+def test_rosbag2_zstd_compressed(tmp_path, frame_factory, mode):
+    frames = frame_factory(2, gt=False)
+    write_bag(tmp_path / "bag", frames, depth="cdepth16", compression=mode)
+    got = list(open_recording(tmp_path / "bag"))
+    assert len(got) == 2
+    np.testing.assert_array_equal(got[1].color, frames[1].color)
+    np.testing.assert_allclose(got[1].T_world_camera, expected_T(1), atol=1e-9)
