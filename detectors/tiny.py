@@ -6,7 +6,7 @@ an in-code vocabulary — through the same loading code as real weights, offline
 seconds on a CPU. Image sizes are 64 px; configs follow the pitfalls of transformers 5.x
 (CLIP tokenizer built with `vocab=`/`merges=`, begin-of-text id above 0, SAM
 `num_pos_feats` = half the prompt encoder width, Grounding DINO with 2 decoder layers
-and 3 feature levels).
+and 3 feature levels). Needs transformers >= 5 (tokenizers built from in-code vocabularies).
 """
 
 from __future__ import annotations

@@ -4,6 +4,9 @@ synthetic recording: boxes, masks and prompts reach the rerun file and the MCAP 
 from __future__ import annotations
 
 import json
+import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -120,7 +123,15 @@ def test_iw_process_owlv2_logs_boxes_masks_prompts(tmp_path, recording, tiny_mod
     assert sum(len(m.points) for m in dets) == len(ann_texts)  # one box outline per text
     assert any(np.frombuffer(m.data, np.uint8).any() for m in masks)
 
-    # rerun: Boxes2D labels with the prompts
+    # rerun: a valid recording, with Boxes2D labels carrying the prompts
+    rerun_cli = shutil.which("rerun", path=str(Path(sys.executable).parent)) or shutil.which(
+        "rerun"
+    )
+    if rerun_cli:
+        verify = subprocess.run(
+            [rerun_cli, "rrd", "verify", str(out / "run.rrd")], capture_output=True, text=True
+        )
+        assert verify.returncode == 0, verify.stderr + verify.stdout
     labels = _rrd_labels(out / "run.rrd")
     assert labels and all(lab.rsplit("[", 1)[-1].rstrip("]") in texts for lab in labels)
     assert sorted(labels) == sorted(ann_texts)
