@@ -34,9 +34,7 @@ def synthetic(
 ) -> None:
     """Render procedural objects on a table to an RGB-D recording with ground truth.
 
-    The recording holds colour, aligned depth (16UC1 mm), camera info, /tf (world =
-    table frame, Z up, table top at z = 0) and ground truth (instance mask + object
-    ids, labels and poses), which `iw process --detector masks` can use.
+    The recording holds colour, aligned depth (16UC1 mm), camera info, /tf (world = table frame, Z up, table top at z = 0) and ground truth (instance mask + object ids, labels and poses), which `iw process --detector masks` can use. Same arguments and seed give the same pixels.
 
     Examples:
 
@@ -94,9 +92,15 @@ def info(
     recording: str = typer.Argument(
         ..., help="A .mcap, .bag, rosbag2 folder, image folder or `example`."
     ),
-    color_topic: str = typer.Option(None, "--color-topic"),
-    depth_topic: str = typer.Option(None, "--depth-topic"),
-    info_topic: str = typer.Option(None, "--info-topic"),
+    color_topic: str = typer.Option(
+        None, "--color-topic", help="Colour image topic (default: discovered)."
+    ),
+    depth_topic: str = typer.Option(
+        None, "--depth-topic", help="Depth topic, registered to colour."
+    ),
+    info_topic: str = typer.Option(
+        None, "--info-topic", help="CameraInfo / CameraCalibration topic."
+    ),
     as_json: bool = typer.Option(False, "--json", help="Print the description as JSON."),
 ) -> None:
     """Describe a recording: format, topics, the cameras chosen, frame count, duration.
