@@ -234,3 +234,28 @@ def test_hub_ids_load_from_the_local_cache_only(tiny_models, tmp_path):
         "models--google--owlv2-base-patch16-ensemble",
         "models--facebook--sam-vit-base",
     ]
+
+
+@pytest.mark.slow
+def test_grounding_dino_boxes_agree_with_transformers_post_processing(tiny_models, tabletop_frame):
+    import torch
+
+    from detectors.grounding_dino import GroundingDinoDetector
+
+    det = GroundingDinoDetector(_config(tiny_models, "grounding-dino", sam_model="none"))
+    frame = tabletop_frame()
+    scores, boxes = det.score_boxes([frame.color])[0]
+    proc, model = det.loaded.processor, det.loaded.model
+    inputs = proc(images=[frame.color], text=[det.caption], return_tensors="pt")
+    with torch.no_grad():
+        out = model(**inputs)
+    ref = proc.post_process_grounded_object_detection(
+        out,
+        inputs["input_ids"],
+        threshold=-1.0,
+        text_threshold=0.0,
+        target_sizes=[(frame.height, frame.width)],
+    )[0]
+    assert np.allclose(boxes, ref["boxes"].numpy(), atol=1e-2)
+    # our per-prompt scores never exceed the best token score the processor reports
+    assert np.all(scores.max(axis=1) <= ref["scores"].numpy() + 1e-6)
