@@ -82,7 +82,20 @@ def depth_to_metres(arr: np.ndarray, scale: float | None = None) -> np.ndarray:
     return out
 
 
+# Packed 4:2:2 encodings (ROS "yuv422" is UYVY) -> OpenCV conversion codes.
+_YUV422 = {
+    "yuv422": cv2.COLOR_YUV2RGB_UYVY,
+    "uyvy": cv2.COLOR_YUV2RGB_UYVY,
+    "yuv422_yuy2": cv2.COLOR_YUV2RGB_YUY2,
+    "yuyv": cv2.COLOR_YUV2RGB_YUY2,
+}
+
+
 def decode_raw_color(encoding, width, height, step, data, bigendian=False) -> np.ndarray:
+    code = _YUV422.get(encoding.lower())
+    if code is not None:
+        packed = raw_to_array("8uc1", width * 2, height, step, data)
+        return cv2.cvtColor(packed.reshape(height, width, 2), code)
     return to_rgb(raw_to_array(encoding, width, height, step, data, bigendian), encoding)
 
 

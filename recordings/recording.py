@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import weakref
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -107,7 +108,7 @@ class Recording:
         self.every = max(1, int(every))
         self.max_frames = max_frames
         self.tolerance_ns = tolerance_ns
-        self._live: list = []
+        self._live: weakref.WeakSet = weakref.WeakSet()
 
     # -- context manager -------------------------------------------------------------
     def __enter__(self) -> Recording:
@@ -117,7 +118,7 @@ class Recording:
         self.close()
 
     def close(self) -> None:
-        for gen in self._live:
+        for gen in list(self._live):
             gen.close()
         self._live.clear()
 
@@ -131,7 +132,7 @@ class Recording:
     # -- iteration -------------------------------------------------------------------
     def __iter__(self) -> Iterator[Frame]:
         gen = self._frames()
-        self._live.append(gen)
+        self._live.add(gen)
         return gen
 
     def _select(self, items) -> Iterator:
