@@ -9,6 +9,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
+# Samples kept per dynamic edge (a long log's TF would otherwise grow without bound).
+MAX_SAMPLES = 4096
+
 
 def pose_matrix(translation, quat_xyzw) -> np.ndarray:
     """4x4 float64 `T_parent_child` from a translation and an (x, y, z, w) quaternion."""
@@ -56,6 +59,8 @@ class TfBuffer:
         i = bisect.bisect_right(edge.stamps, stamp_ns)
         edge.stamps.insert(i, int(stamp_ns))
         edge.poses.insert(i, np.asarray(T_parent_child, np.float64))
+        if len(edge.stamps) > MAX_SAMPLES:  # frames are built within ~a second of TF
+            del edge.stamps[: MAX_SAMPLES // 2], edge.poses[: MAX_SAMPLES // 2]
 
     def frames(self) -> set[str]:
         return set(self._edges) | {e.parent for e in self._edges.values()}
