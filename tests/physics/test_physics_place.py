@@ -1,0 +1,73 @@
+"""Placement check in real pybullet: a mug hung on a procedural tree stays; a mug in mid-air
+falls to the table; a mug deep inside the tree is refused before release."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from warp.physics import check_placement
+from warp.procedural import BottleParams, BoxParams, build
+
+
+@pytest.mark.slow
+def test_mug_hung_on_branch_stays(mug, tree, hang_pose, place_config):
+    tree_mesh, start, d, radius = tree
+    out = check_placement(mug, hang_pose(mug, start, d), tree_mesh, np.eye(4), place_config)
+    assert out.success, out
+    assert out.reason == "ok"
+    assert out.touching_parent and not out.touching_table
+    assert out.penetration <= place_config.max_penetration
+
+
+@pytest.mark.slow
+def test_mug_in_mid_air_falls_to_table(mug, tree, hang_pose, place_config):
+    tree_mesh, start, d, _ = tree
+    T = hang_pose(mug, start, d, shift=(0.0, 0.25, 0.0))  # same height, 25 cm sideways
+    out = check_placement(mug, T, tree_mesh, np.eye(4), place_config)
+    assert not out.success
+    assert out.reason == "fell to table"
+    assert out.penetration == 0.0
+    assert out.drop > 0.1
+
+
+@pytest.mark.slow
+def test_mug_in_deep_penetration_is_refused(mug, tree, hang_pose, place_config):
+    tree_mesh, start, d, _ = tree
+    # the branch through the mug's wall instead of its handle: 3 cm along the hole axis
+    # puts the body on the branch; moving the mug onto the post puts the post inside it
+    side = np.cross(d, [0, 0, 1.0])
+    through_wall = hang_pose(mug, start, d, shift=0.035 * side / np.linalg.norm(side))
+    on_post = np.eye(4)
+    on_post[:3, 3] = [start[0], start[1], 0.12]
+    for T in (through_wall, on_post):
+        out = check_placement(mug, T, tree_mesh, np.eye(4), place_config)
+        assert not out.success
+        assert out.reason == "penetration"
+        assert out.penetration > place_config.max_penetration
+
+
+@pytest.mark.slow
+def test_bottle_in_container_stays_and_beside_it_falls(place_config):
+    box, bottle = build(BoxParams()), build(BottleParams())
+    p = BoxParams()
+    inside = np.eye(4)
+    inside[2, 3] = p.floor + 0.002  # standing on the floor, 2 mm drop
+    out = check_placement(bottle, inside, box, np.eye(4), place_config)
+    assert out.success, out
+    beside = inside.copy()
+    beside[0, 3] = p.length / 2 + 0.06
+    miss = check_placement(bottle, beside, box, np.eye(4), place_config)
+    assert not miss.success and miss.reason == "fell to table"
+
+
+def test_placement_check_is_deterministic(place_config):
+    """A small bottle dropped a few mm onto the box floor; the same inputs replay exactly."""
+    box = build(BoxParams(length=0.1, width=0.08, height=0.05))
+    bottle = build(BottleParams())
+    T = np.eye(4)
+    T[2, 3] = 0.012
+    a = check_placement(bottle, T, box, np.eye(4), place_config)
+    b = check_placement(bottle, T, box, np.eye(4), place_config)
+    assert a.reason == b.reason and a.drop == b.drop
+    assert np.array_equal(a.T_world_child_final, b.T_world_child_final)

@@ -1,0 +1,83 @@
+"""Placement check, the R-NDF / Interaction Warping simulated protocol (paper Table 1).
+
+The parent (tree, mug, container) is fixed at its pose on the table; the child is put
+at the predicted pose and released. It fails at once if it starts interpenetrating the
+parent or the table by more than `max_penetration` (measured with pybullet closest
+points before any step, so a prediction cannot "succeed" by being pushed out of a
+collision); otherwise the world runs for `settle_s` seconds and the placement succeeds
+when the child touches the parent, does not touch the table, and has not dropped more
+than `max_drop` (falling from a branch onto the tree's foot is not a hang).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from warp.physics.world import World, WorldConfig
+
+
+@dataclass(frozen=True)
+class PlaceCheckConfig:
+    """Placement check thresholds and settings."""
+
+    world: WorldConfig = WorldConfig()
+    child_mass: float = 0.2  # kg
+    friction: float = 0.6
+    max_penetration: float = 0.005  # m, before release
+    settle_s: float = 2.0
+    max_drop: float = 0.10  # m the child's centre may fall while settling
+    contact_tolerance: float = 0.002  # m
+
+
+@dataclass(frozen=True)
+class PlaceOutcome:
+    """What happened to a released child."""
+
+    success: bool
+    reason: str  # "ok" | "penetration" | "fell to table" | "dropped" | "no support"
+    penetration: float  # m, deepest initial interpenetration (parent or table)
+    drop: float  # m the child's centre of mass fell
+    touching_parent: bool
+    touching_table: bool
+    T_world_child_final: np.ndarray  # (4, 4) pose after settling
+
+
+def check_placement(
+    child_mesh: trimesh.Trimesh,
+    T_world_child: np.ndarray,
+    parent_mesh: trimesh.Trimesh,
+    T_world_parent: np.ndarray,
+    config: PlaceCheckConfig = PlaceCheckConfig(),
+) -> PlaceOutcome:
+    """Release `child_mesh` at `T_world_child` onto the fixed `parent_mesh`; judge it.
+
+    Meshes are in their own frames (metres); the table is the plane z = 0 of the world.
+    """
+    T_world_child = np.asarray(T_world_child, dtype=np.float64)
+    with World(config.world) as w:
+        table = w.add_table()
+        parent = w.add_mesh(parent_mesh, T_world_parent, mass=0.0, friction=config.friction)
+        child = w.add_mesh(
+            child_mesh, T_world_child, mass=config.child_mass, friction=config.friction
+        )
+        pen = max(w.penetration(child.id, parent.id), w.penetration(child.id, table))
+        if pen > config.max_penetration:
+            return PlaceOutcome(False, "penetration", pen, 0.0, True, False, T_world_child)
+        z0 = (T_world_child @ np.append(child.com, 1.0))[2]
+        w.step(w.steps_for(config.settle_s))
+        T_end = w.object_pose(child)
+        drop = float(z0 - (T_end @ np.append(child.com, 1.0))[2])
+        on_parent = w.touching(child.id, parent.id, config.contact_tolerance)
+        on_table = w.touching(child.id, table, config.contact_tolerance)
+    if on_table:
+        reason = "fell to table"
+    elif drop > config.max_drop:
+        reason = "dropped"
+    elif not on_parent:
+        reason = "no support"
+    else:
+        reason = "ok"
+    return PlaceOutcome(reason == "ok", reason, pen, drop, on_parent, on_table, T_end)
