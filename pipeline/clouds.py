@@ -32,10 +32,18 @@ class CloudConfig:
 
 
 def transform_points(T: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Apply the 4x4 pose `T` to (N, 3) points; returns float32."""
+    """Apply the 4x4 pose `T` to (N, 3) points; returns float32.
+
+    Computed in float32 (clouds are float32; 1e-7 relative error is far below sensor
+    noise) because whole-image clouds are large.
+    """
     T = np.asarray(T, dtype=np.float64)
-    pts = np.asarray(points, dtype=np.float64)
-    return (pts @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+    pts = np.asarray(points, dtype=np.float32)
+    if np.array_equal(T, np.eye(4)):
+        return pts.copy()
+    out = pts @ T[:3, :3].T.astype(np.float32)
+    out += T[:3, 3].astype(np.float32)
+    return out
 
 
 def backproject(
