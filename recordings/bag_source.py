@@ -40,6 +40,18 @@ class Rosbag2Source:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         meta_path = self.path / "metadata.yaml"
+        if not meta_path.exists():
+            # `ros2 bag record` writes metadata.yaml on exit: a crashed recording has
+            # only its storage files; MCAP ones carry their own schemas.
+            self.storage, self.compressed = "mcap", False
+            self.files = sorted(self.path.glob("*.mcap"))
+            if not self.files:
+                raise RecordingError(
+                    f"{self.path}: rosbag2 folder without metadata.yaml or .mcap files "
+                    "(run `ros2 bag reindex` on it)"
+                )
+            self._mcaps = [McapSource(f) for f in self.files]
+            return
         try:
             meta = yaml.safe_load(meta_path.read_text())["rosbag2_bagfile_information"]
             self.storage = str(meta.get("storage_identifier", ""))

@@ -59,8 +59,13 @@ def _detect(path: Path, tol_ns: int):
     if not path.exists():
         raise FileNotFoundError(2, "No such file or directory", str(path))
     if path.is_dir():
-        if (path / "metadata.yaml").is_file():
+        if (path / "metadata.yaml").is_file() or any(path.glob("*.mcap")):
             return bag_source.Rosbag2Source(path)
+        if any(path.glob("*.db3")):
+            raise RecordingError(
+                f"{path}: rosbag2 sqlite3 folder without metadata.yaml (recording not "
+                "closed?); run `ros2 bag reindex` on it"
+            )
         layout = folders.detect_layout(path)
         if layout is None:
             raise RecordingError(

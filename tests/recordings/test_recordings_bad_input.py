@@ -112,3 +112,16 @@ def test_corrupt_png_in_mcap(tmp_path, frame_factory, rewrite_mcap):
     assert len(got) == 2
     assert "badpng.mcap" in msg and "corrupt or truncated compressed image" in msg
     assert "/camera/camera/color/image_raw/compressed" in msg and "\n" not in msg
+
+
+def test_rosbag2_folder_without_metadata(tmp_path, frame_factory):
+    """A crashed `ros2 bag record` leaves the MCAP files but no metadata.yaml."""
+    frames = frame_factory(3)
+    bag = write_ros2_mcap(tmp_path / "bag", frames)
+    (bag / "metadata.yaml").unlink()
+    got = list(open_recording(bag))
+    assert len(got) == 3 and got[0].ground_truth is not None
+    (tmp_path / "sq").mkdir()
+    (tmp_path / "sq" / "x_0.db3").write_bytes(b"")
+    with pytest.raises(RecordingError, match="reindex"):
+        open_recording(tmp_path / "sq")
