@@ -59,6 +59,9 @@ demos: $(STAMP)
 bench: $(STAMP)
 	$(PY) benchmarks/warp_bench.py
 	$(PY) benchmarks/pipeline_bench.py
+	$(PY) benchmarks/interaction_bench.py
+	$(PY) benchmarks/detector_bench.py
+	$(PY) benchmarks/physics_bench.py
 
 clean:
 	rm -rf out .pytest_cache
