@@ -1,0 +1,422 @@
+"""Joint shape + pose fit of a category model to an observed cloud (paper §4.1, Alg. 2).
+
+Parameters per restart: latent v (D,), per-axis scale s (3,), translation t (3,) and a
+rotation — a 2x3 matrix through Gram-Schmidt in SE(3) mode, or yaw about the known up
+vector plus a small tilt in upright mode. Many restarts are optimised together as one
+batch with Adam on a one-sided Chamfer (observed -> model) + a size prior.
+
+`preset="paper"` reproduces the reference: lr 1e-2, 100 steps, 1000 canonical points
+drawn with replacement per step, size prior 1e-2, anisotropic scale, final cost on all
+points, 180 random SE(3) starts (15 batches of 12) or 12 yaws when upright.
+`preset="default"` is ours: a deterministic spread of starts pruned by successive
+halving, coarse-to-fine point samples, early stopping, a weak latent prior, and the
+visibility-aware free-space cost when the camera centre is known (fit_visibility.py).
+Hand-written on torch (not scipy.optimize) because all restarts share one batched
+nearest-neighbour + Adam step.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+
+import numpy as np
+import torch
+
+from warp.errors import WarpError
+from warp.geometry import (
+    align_z_to,
+    axis_angle_to_matrix,
+    gram_schmidt,
+    random_rotations,
+    rot_z,
+    spread_rotations,
+)
+from warp.model import CategoryModel
+from warp.results import ShapeFit
+
+PRESETS = ("default", "paper")
+
+
+@dataclass(frozen=True)
+class FitConfig:
+    """How to fit. `up` (world up vector) implies the upright prior; `upright=True` without
+    `up` takes +Z of the cloud frame as up. `camera` (camera centre in the cloud frame)
+    enables the visibility-aware cost (default preset). `init` warm-starts from a previous
+    fit (tracking). `fixed_scale` freezes the per-axis scale."""
+
+    preset: str = "default"
+    upright: bool = False
+    up: tuple[float, float, float] | np.ndarray | None = None
+    camera: tuple[float, float, float] | np.ndarray | None = None
+    init: ShapeFit | None = None
+    fixed_scale: tuple[float, float, float] | np.ndarray | None = None
+    device: str = "cpu"
+    seed: int = 0
+    max_tilt_deg: float = 8.0  # upright prior: tilt beyond this is penalised
+    visibility_weight: float = 1.0
+    latent_prior: float = 1e-6  # default preset: m^2 per unit of (v / sigma)^2
+    max_points: int = 3000  # observed points kept (seeded subsample) in the default preset
+
+
+@dataclass
+class _Params:
+    v: torch.Tensor  # (B,D)
+    s: torch.Tensor  # (B,3)
+    t: torch.Tensor  # (B,3)
+    r6: torch.Tensor | None  # (B,2,3) SE(3) mode
+    yaw: torch.Tensor | None  # (B,) upright mode
+    tilt: torch.Tensor | None  # (B,2) upright mode
+
+    def select(self, idx: torch.Tensor) -> _Params:
+        f = lambda x: None if x is None else x.detach()[idx].clone()  # noqa: E731
+        return _Params(f(self.v), f(self.s), f(self.t), f(self.r6), f(self.yaw), f(self.tilt))
+
+    def leaves(self, fixed_scale: bool, free_tilt: bool) -> list[torch.Tensor]:
+        out = [self.v, self.t]
+        if not fixed_scale:
+            out.append(self.s)
+        if self.r6 is not None:
+            out.append(self.r6)
+        else:
+            out.append(self.yaw)
+            if free_tilt:
+                out.append(self.tilt)
+        for x in out:
+            x.requires_grad_(True)
+        return out
+
+
+class _Problem:
+    """Tensors shared by every restart: model, observed cloud, priors."""
+
+    def __init__(self, model: CategoryModel, obs: np.ndarray, cfg: FitConfig, R_up):
+        dev = torch.device(cfg.device)
+        self.dev = dev
+        self.canon = torch.as_tensor(model.canonical_points, device=dev) + torch.as_tensor(
+            model.pca_mean, device=dev
+        ).reshape(-1, 3)
+        self.comps = torch.as_tensor(model.pca_components, device=dev).reshape(
+            model.n_components, -1, 3
+        )
+        var = torch.as_tensor(model.pca_variances, device=dev)
+        # Components with (numerically) no variance are frozen at zero.
+        self.mask = (var > var.max() * 1e-6).float()
+        self.sigma = var.clamp_min(float(var.max()) * 1e-6 + 1e-20).sqrt()
+        self.obs = torch.as_tensor(obs, dtype=torch.float32, device=dev)
+        self.R_up = None if R_up is None else torch.as_tensor(R_up, dtype=torch.float32, device=dev)
+        self.n = self.canon.shape[0]
+        self.D = self.comps.shape[0]
+        self.free = None
+        self.fixed_scale = None
+        if cfg.fixed_scale is not None:
+            self.fixed_scale = torch.as_tensor(
+                np.asarray(cfg.fixed_scale, dtype=np.float32).reshape(3), device=dev
+            )
+
+    def rotations(self, p: _Params) -> torch.Tensor:
+        if p.r6 is not None:
+            return gram_schmidt(p.r6)
+        tilt3 = torch.cat([p.tilt, torch.zeros_like(p.tilt[:, :1])], dim=1)
+        return self.R_up @ axis_angle_to_matrix(tilt3) @ rot_z(p.yaw)
+
+    def object_points(self, p: _Params, idx: torch.Tensor | None) -> torch.Tensor:
+        """(B,K,3) scaled object-frame points for canonical indices `idx` (None = all)."""
+        base = self.canon if idx is None else self.canon[idx]
+        comps = self.comps if idx is None else self.comps[:, idx]
+        shape = base[None] + torch.einsum("bd,dkc->bkc", p.v * self.mask, comps)
+        s = self.fixed_scale[None] if self.fixed_scale is not None else p.s
+        return shape * s[:, None, :]
+
+    def world_points(self, p: _Params, idx: torch.Tensor | None):
+        obj = self.object_points(p, idx)
+        R = self.rotations(p)
+        return obj, obj @ R.transpose(1, 2) + p.t[:, None, :]
+
+
+def _nn_sqdist(obs: torch.Tensor, pts: torch.Tensor) -> torch.Tensor:
+    """(M,3) observed, (B,K,3) model -> (B,M) squared distance to the nearest model point.
+
+    The argmin runs without autograd on the (B,M,K) matrix; the gradient then flows
+    through the gathered nearest points only (same gradient, a fraction of the memory)."""
+    with torch.no_grad():
+        d2 = torch.baddbmm(
+            (pts * pts).sum(-1)[:, None, :],
+            obs[None].expand(pts.shape[0], -1, -1),
+            pts.transpose(1, 2),
+            alpha=-2.0,
+        )
+        j = d2.argmin(-1)  # (B,M)
+    near = torch.gather(pts, 1, j[..., None].expand(-1, -1, 3))
+    return ((near - obs[None]) ** 2).sum(-1)
+
+
+def _objective(prob: _Problem, p: _Params, idx, obs, cfg: FitConfig, paper: bool) -> torch.Tensor:
+    """(B,) cost of each restart on model sample `idx` and observed sample `obs`."""
+    obj, pts = prob.world_points(p, idx)
+    if paper:
+        chamfer = _nn_sqdist(obs, pts).clamp_min(0).sqrt().mean(1)
+        prior = 1e-2 * (obj * obj).sum(-1).max(1).values
+        return chamfer + prior
+    d2 = _nn_sqdist(obs, pts)
+    cost = d2.mean(1) + 1e-2 * 1e-2 * (obj * obj).sum(-1).max(1).values
+    if prob.free is not None:
+        pen = prob.free.penalty(pts)
+        cost = cost + cfg.visibility_weight * (pen * pen).mean(1)
+    if cfg.latent_prior > 0 and prob.D:
+        cost = cost + cfg.latent_prior * ((p.v * prob.mask / prob.sigma) ** 2).mean(1)
+    if p.tilt is not None:
+        lim = math.radians(cfg.max_tilt_deg)
+        over = torch.relu(p.tilt.norm(dim=1) - lim)
+        cost = cost + 1e-3 * over * over + 1e-6 * (p.tilt * p.tilt).sum(1)
+    return cost
+
+
+def _run_adam(prob, p, cfg, steps, n_model, n_obs, lr, gen, paper, free_tilt, patience=0):
+    """Optimise all restarts in `p` together; returns nothing (p is updated in place)."""
+    params = p.leaves(cfg.fixed_scale is not None, free_tilt)
+    opt = torch.optim.Adam(params, lr=lr)
+    best, stall = math.inf, 0
+    m_obs = prob.obs.shape[0]
+    for _ in range(steps):
+        idx = torch.randint(0, prob.n, (n_model,), generator=gen).to(prob.dev)
+        if n_obs is None or n_obs >= m_obs:
+            obs = prob.obs
+        else:
+            obs = prob.obs[torch.randperm(m_obs, generator=gen)[:n_obs].to(prob.dev)]
+        opt.zero_grad(set_to_none=True)
+        loss = _objective(prob, p, idx, obs, cfg, paper)
+        loss.sum().backward()
+        opt.step()
+        if patience:
+            cur = float(loss.detach().min())
+            if cur < best * (1 - 1e-3):
+                best, stall = cur, 0
+            else:
+                stall += 1
+                if stall >= patience:
+                    break
+    for x in params:
+        x.requires_grad_(False)
+
+
+def _full_cost(prob: _Problem, p: _Params, cfg: FitConfig, paper: bool) -> torch.Tensor:
+    """(B,) objective with every canonical point (final ranking), chunked over restarts."""
+    out = []
+    with torch.no_grad():
+        for b in range(p.v.shape[0]):
+            sub = p.select(torch.tensor([b], device=prob.dev))
+            out.append(_objective(prob, sub, None, prob.obs, cfg, paper))
+    return torch.cat(out)
+
+
+def _init_params(
+    prob: _Problem, R0: torch.Tensor, cfg: FitConfig, upright: bool, init_fit
+) -> _Params:
+    """Restarts from rotations R0 (B,3,3): translation puts the model centroid on the
+    observed centroid; scale 1; latent 0 (or the warm-start values)."""
+    b = R0.shape[0]
+    dev = prob.dev
+    v = torch.zeros(b, prob.D, device=dev)
+    s = torch.ones(b, 3, device=dev)
+    if init_fit is not None:
+        v[:] = torch.as_tensor(np.asarray(init_fit.latent, dtype=np.float32), device=dev)
+        s[:] = torch.as_tensor(np.asarray(init_fit.scale, dtype=np.float32), device=dev)
+    if prob.fixed_scale is not None:
+        s[:] = prob.fixed_scale
+    tmp = _Params(v, s, torch.zeros(b, 3, device=dev), None, None, None)
+    centroid = prob.object_points(tmp, None).mean(1)  # (B,3)
+    if upright:
+        # R0 = R_up @ Rtilt @ Rz(yaw): recover yaw and tilt.
+        Rl = prob.R_up.T[None] @ R0
+        zp = Rl[:, :, 2]
+        ez = torch.tensor([0.0, 0.0, 1.0], device=dev).expand_as(zp)
+        axis = torch.linalg.cross(ez, zp, dim=-1)
+        sn = axis.norm(dim=-1, keepdim=True)
+        ang = torch.atan2(sn, (zp * ez).sum(-1, keepdim=True))
+        tilt3 = torch.where(sn > 1e-9, axis / sn.clamp_min(1e-12) * ang, torch.zeros_like(axis))
+        Rz = axis_angle_to_matrix(tilt3).transpose(1, 2) @ Rl
+        yaw = torch.atan2(Rz[:, 1, 0], Rz[:, 0, 0])
+        p = _Params(v, s, torch.zeros(b, 3, device=dev), None, yaw, tilt3[:, :2].clone())
+    else:
+        p = _Params(v, s, torch.zeros(b, 3, device=dev), R0[:, :2, :].clone(), None, None)
+    R = prob.rotations(p)
+    if init_fit is not None:
+        p.t[:] = torch.as_tensor(np.asarray(init_fit.T_world_object)[:3, 3], dtype=torch.float32)
+    else:
+        p.t[:] = prob.obs.mean(0)[None] - (R @ centroid[:, :, None])[:, :, 0]
+    return p
+
+
+def _start_rotations(cfg: FitConfig, upright: bool, R_up, paper: bool, gen) -> torch.Tensor:
+    if cfg.init is not None:
+        return torch.as_tensor(
+            np.asarray(cfg.init.T_world_object)[None, :3, :3], dtype=torch.float32
+        )
+    if upright:
+        n = 12 if paper else 16
+        yaws = torch.arange(n, dtype=torch.float64) * (2 * math.pi / n)
+        return (torch.as_tensor(R_up)[None] @ rot_z(yaws)).float()
+    if paper:
+        return random_rotations(180, gen).float()
+    return torch.as_tensor(spread_rotations(12, 6), dtype=torch.float32)
+
+
+def _validate_points(points) -> np.ndarray:
+    try:
+        pts = np.asarray(points, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise WarpError("observed cloud is not a numeric array") from None
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise WarpError(f"observed cloud must be (N,3), got shape {pts.shape}")
+    if len(pts) == 0:
+        raise WarpError("observed cloud is empty")
+    if not np.isfinite(pts).all():
+        raise WarpError(
+            f"observed cloud has {int((~np.isfinite(pts)).any(1).sum())} points with NaN/inf"
+        )
+    if len(pts) < 10:
+        raise WarpError(f"observed cloud has only {len(pts)} points (need >= 10)")
+    return pts
+
+
+def fit_shape(
+    model: CategoryModel, points: np.ndarray, config: FitConfig = FitConfig()
+) -> ShapeFit:
+    """Fit `model` (shape latent, per-axis scale, pose) to an observed (N,3) cloud.
+
+    Returns a ShapeFit whose `T_world_object` maps the canonical frame (after scaling) into
+    the cloud's frame. Same input and seed give the same output.
+    """
+    t0 = time.perf_counter()
+    cfg = config
+    if cfg.preset not in PRESETS:
+        raise WarpError(f"unknown fit preset {cfg.preset!r} (choose {' or '.join(PRESETS)})")
+    paper = cfg.preset == "paper"
+    pts = _validate_points(points)
+    gen = torch.Generator().manual_seed(int(cfg.seed))
+    rng = np.random.default_rng(cfg.seed)
+    if not paper and len(pts) > cfg.max_points:
+        pts = pts[np.sort(rng.choice(len(pts), cfg.max_points, replace=False))]
+    # Work relative to the cloud centroid (float32 accuracy far from the origin).
+    origin = pts.mean(0)
+    obs = (pts - origin).astype(np.float32)
+    upright = cfg.upright or cfg.up is not None
+    R_up = None
+    if upright:
+        try:
+            R_up = align_z_to(
+                np.asarray(cfg.up if cfg.up is not None else (0, 0, 1), dtype=np.float64)
+            )
+        except ValueError as exc:
+            raise WarpError(f"bad up vector: {exc}") from None
+    init = cfg.init
+    if init is not None:
+        T = np.array(init.T_world_object, dtype=np.float64)
+        T[:3, 3] -= origin
+        init = replace(init, T_world_object=T)
+        if np.asarray(init.latent).shape != (model.n_components,):
+            raise WarpError(
+                f"warm start has a {np.asarray(init.latent).shape} latent, model has {model.n_components}"
+            )
+    prob = _Problem(model, obs, cfg, R_up)
+    if cfg.camera is not None and not paper:
+        from warp.fit_visibility import build_free_space
+
+        cam = np.asarray(cfg.camera, dtype=np.float64).reshape(-1)
+        if cam.shape != (3,) or not np.isfinite(cam).all():
+            raise WarpError(f"camera centre must be 3 finite numbers, got {cfg.camera!r}")
+        prob.free = build_free_space(obs, cam - origin, device=cfg.device)
+    R0 = _start_rotations(cfg, upright, R_up, paper, gen).to(prob.dev)
+    cfg_i = replace(cfg, init=init)
+    if paper:
+        p = _fit_paper(prob, R0, cfg_i, upright, gen)
+    else:
+        p = _fit_default(prob, R0, cfg_i, upright, gen)
+    return _result(model, prob, p, cfg_i, paper, origin, time.perf_counter() - t0)
+
+
+def _fit_paper(prob, R0, cfg, upright, gen) -> _Params:
+    """Reference schedule: batches of 12 restarts, 100 Adam steps each, best final cost."""
+    best_cost, best = math.inf, None
+    for i in range(0, R0.shape[0], 12):
+        p = _init_params(prob, R0[i : i + 12], cfg, upright, cfg.init)
+        _run_adam(prob, p, cfg, 100, 1000, None, 1e-2, gen, True, free_tilt=False)
+        c = _full_cost(prob, p, cfg, True)
+        j = int(torch.argmin(c))
+        if float(c[j]) < best_cost:
+            best_cost, best = float(c[j]), p.select(torch.tensor([j]))
+    return best
+
+
+def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
+    """Successive halving over restarts with coarse-to-fine samples; early stop at the end."""
+    p = _init_params(prob, R0, cfg, upright, cfg.init)
+    if cfg.init is not None:
+        schedule = [(40, 1000, 1000, 1)]
+    elif upright:
+        schedule = [(20, 200, 200, 4), (25, 500, 500, 1), (40, 1000, 1000, 1)]
+    else:
+        schedule = [(20, 150, 150, 16), (20, 300, 300, 4), (25, 500, 500, 1), (40, 1000, 1000, 1)]
+    lrs = [2e-2, 1e-2, 5e-3, 3e-3] if cfg.init is None else [5e-3]
+    for (steps, n_model, n_obs, keep), lr in zip(schedule, lrs, strict=False):
+        last = keep == 1
+        _run_adam(
+            prob,
+            p,
+            cfg,
+            steps,
+            n_model,
+            n_obs,
+            lr,
+            gen,
+            False,
+            free_tilt=True,
+            patience=10 if last else 0,
+        )
+        if p.v.shape[0] > keep:
+            with torch.no_grad():
+                idx = torch.randint(0, prob.n, (min(prob.n, 2000),), generator=gen).to(prob.dev)
+                c = _objective(prob, p, idx, prob.obs, cfg, False)
+            p = p.select(torch.argsort(c)[:keep])
+    if p.v.shape[0] > 1:
+        c = _full_cost(prob, p, cfg, False)
+        p = p.select(torch.argsort(c)[:1])
+    return p
+
+
+def _result(model, prob, p, cfg, paper, origin, seconds) -> ShapeFit:
+    from scipy.spatial import cKDTree
+
+    with torch.no_grad():
+        cost = float(_full_cost(prob, p, cfg, paper)[0])
+        obj, world = prob.world_points(p, None)
+        R = prob.rotations(p)[0].double().cpu().numpy()
+        s = (prob.fixed_scale if prob.fixed_scale is not None else p.s[0]).cpu().numpy()
+    obj = obj[0].cpu().numpy().astype(np.float32)
+    world = world[0].cpu().numpy().astype(np.float64) + origin
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = p.t[0].double().cpu().numpy() + origin
+    d = cKDTree(world).query(prob.obs.cpu().numpy() + origin)[0]
+    diag = float(np.linalg.norm(obj.max(0) - obj.min(0)))
+    tol = max(0.003, 0.02 * diag)
+    residual = float(np.median(d))
+    inliers = float((d < tol).mean())
+    confidence = float(np.clip(inliers * math.exp(-((residual / tol) ** 2)), 0.0, 1.0))
+    return ShapeFit(
+        category=model.category,
+        latent=p.v[0].cpu().numpy().astype(np.float32),
+        scale=np.asarray(s, dtype=np.float32),
+        T_world_object=T,
+        cost=cost,
+        confidence=confidence,
+        points=world.astype(np.float32),
+        points_object=obj,
+        n_vertices=model.n_vertices,
+        faces=model.faces,
+        residual=residual,
+        inlier_fraction=inliers,
+        seconds=seconds,
+    )

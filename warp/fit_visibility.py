@@ -1,0 +1,115 @@
+"""Visibility-aware cost: observed free space as a range image seen from the camera centre.
+
+A cloud seen from a known camera centre says more than where the surface is: the rays to
+the observed points crossed empty space. We rasterise the observed points into a small
+range image of a virtual pinhole camera at the centre (looking at the cloud), then a
+model point is penalised when it lies in front of the observed surface along its ray
+(free space) or projects outside the observed silhouette. A one-sided Chamfer cannot
+tell an upside-down mug or a wrong handle yaw from the right one; this term can.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from scipy import ndimage
+
+
+@dataclass(frozen=True)
+class FreeSpace:
+    """Range image (metres) and silhouette distance (metres per unit range) for lookups."""
+
+    R_cam: torch.Tensor  # (3,3) world -> virtual camera rotation (rows = camera axes)
+    centre: torch.Tensor  # (3,) camera centre in the cloud frame
+    f: float  # pixels per unit tangent
+    cx: float
+    cy: float
+    width: int
+    height: int
+    range_img: torch.Tensor  # (1,1,H,W) observed range, holes filled from nearest
+    out_img: torch.Tensor  # (1,1,H,W) tangent distance to the silhouette (0 inside)
+    margin: float  # metres of tolerance in front of the observed surface
+
+    def penalty(self, pts: torch.Tensor) -> torch.Tensor:
+        """(B,K,3) world points -> (B,K) free-space violation in metres (>= 0)."""
+        q = (pts - self.centre) @ self.R_cam.T
+        z = q[..., 2].clamp_min(1e-4)
+        u = self.f * q[..., 0] / z + self.cx
+        v = self.f * q[..., 1] / z + self.cy
+        grid = torch.stack(
+            [2.0 * u / (self.width - 1) - 1.0, 2.0 * v / (self.height - 1) - 1.0], dim=-1
+        )
+        b, k = pts.shape[:2]
+        g = grid.reshape(1, b * k, 1, 2).to(self.range_img.dtype)
+        rng = torch.nn.functional.grid_sample(
+            self.range_img, g, mode="bilinear", padding_mode="border", align_corners=True
+        ).reshape(b, k)
+        out = torch.nn.functional.grid_sample(
+            self.out_img, g, mode="bilinear", padding_mode="border", align_corners=True
+        ).reshape(b, k)
+        r = (pts - self.centre).norm(dim=-1)
+        in_front = torch.relu(rng - self.margin - r)
+        return in_front + out * r
+
+
+def build_free_space(
+    obs: np.ndarray,
+    camera: np.ndarray,
+    *,
+    margin: float = 0.004,
+    pad: float = 0.6,
+    device: str = "cpu",
+) -> FreeSpace:
+    """Rasterise observed points (N,3) seen from `camera` (3,) into a FreeSpace lookup."""
+    c = np.asarray(camera, dtype=np.float64)
+    d = obs.mean(0) - c
+    z = d / max(np.linalg.norm(d), 1e-9)
+    a = np.array([0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    x = np.cross(a, z)
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    R = np.stack([x, y, z])
+    q = (obs - c) @ R.T
+    zz = np.maximum(q[:, 2], 1e-6)
+    tx, ty = q[:, 0] / zz, q[:, 1] / zz
+    rng = np.linalg.norm(obs - c, axis=1)
+    # Pixel size ~ the spacing of observed points in tangent space.
+    from scipy.spatial import cKDTree
+
+    t2 = np.stack([tx, ty], 1)
+    nn = cKDTree(t2).query(t2, k=2)[0][:, 1]
+    px = float(np.clip(np.median(nn) * 1.5, 1e-4, 0.05))
+    lo, hi = t2.min(0), t2.max(0)
+    ext = hi - lo
+    lo, hi = lo - pad * ext - 3 * px, hi + pad * ext + 3 * px
+    f = 1.0 / px
+    w = int(np.ceil((hi[0] - lo[0]) * f)) + 1
+    h = int(np.ceil((hi[1] - lo[1]) * f)) + 1
+    w, h = min(w, 512), min(h, 512)
+    f = min((w - 1) / (hi[0] - lo[0]), (h - 1) / (hi[1] - lo[1]))
+    cx, cy = -lo[0] * f, -lo[1] * f
+    ui = np.clip(np.round(tx * f + cx).astype(int), 0, w - 1)
+    vi = np.clip(np.round(ty * f + cy).astype(int), 0, h - 1)
+    img = np.full((h, w), np.inf)
+    np.minimum.at(img, (vi, ui), rng)
+    occ = np.isfinite(img)
+    occ = ndimage.binary_closing(occ, iterations=1) | occ
+    dist, (iy, ix) = ndimage.distance_transform_edt(~np.isfinite(img), return_indices=True)
+    filled = img[iy, ix]
+    out = ndimage.distance_transform_edt(~occ)
+    out = np.maximum(out - 1.0, 0.0) / f  # tangent units; one pixel of slack
+    to = lambda a: torch.as_tensor(a, dtype=torch.float32, device=device)[None, None]  # noqa: E731
+    return FreeSpace(
+        R_cam=torch.as_tensor(R, dtype=torch.float32, device=device),
+        centre=torch.as_tensor(c, dtype=torch.float32, device=device),
+        f=float(f),
+        cx=float(cx),
+        cy=float(cy),
+        width=w,
+        height=h,
+        range_img=to(filled),
+        out_img=to(out),
+        margin=margin,
+    )
