@@ -30,7 +30,6 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 
-
 def random_fit(model, rng: np.random.Generator):
     """A fit of `model` at a random latent, scale and yaw + translation."""
     from warp.interaction.fits import canonical_fit
@@ -53,23 +52,24 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=200)
     parser.add_argument("--demos", type=Path, default=None, help="demo folder (default: shipped)")
+    parser.add_argument("--models", type=Path, default=None, help="folder of <category>.npz")
     parser.add_argument("--gripper", default="panda")
     parser.add_argument("--cloud", action="store_true", help="also score against a 20k cloud")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path, default=REPO / "benchmarks/results/interaction.json")
     args = parser.parse_args(argv)
     from warp.gripper import load_gripper
-    from warp.interaction import GraspDemo, PlaceDemo, load_demos
+    from warp.interaction import GraspDemo, PlaceDemo, gripper_geometry, load_demos
     from warp.model import load_model
 
     rng = np.random.default_rng(args.seed)
-    gripper = load_gripper(args.gripper)
+    gripper = gripper_geometry(load_gripper(args.gripper))  # built once, as the pipeline does
     demos = load_demos(args.demos)
     models: dict = {}
 
     def model(cat: str):
         if cat not in models:
-            models[cat] = load_model(cat)
+            models[cat] = load_model(cat if args.models is None else args.models / f"{cat}.npz")
         return models[cat]
 
     results: dict = {"grasp": {}, "placement": {}}
@@ -111,7 +111,10 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "interaction_transfer",
         "targets_ms": {"grasp": 5.0, "placement": 2.0},
         "paper_ms": {"grasp": 10.0, "placement": 3.0},
-        "worst_median_ms": {"grasp": max(all_g, default=None), "placement": max(all_p, default=None)},
+        "worst_median_ms": {
+            "grasp": max(all_g, default=None),
+            "placement": max(all_p, default=None),
+        },
         "with_cloud": bool(args.cloud),
         "repeats": args.repeats,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},

@@ -236,8 +236,17 @@ PLACEMENTS = (
 )
 
 
-def build(out: Path, gripper_name: str = "panda", quiet: bool = False) -> list[Path]:
-    """Record every shipped demo into `out`; returns the files written."""
+def build(
+    out: Path,
+    gripper_name: str = "panda",
+    quiet: bool = False,
+    models_dir: Path | None = None,
+    only: tuple[str, ...] = (),
+) -> list[Path]:
+    """Record every shipped demo (or those named in `only`) into `out`.
+
+    Models are the shipped ones, or `<models_dir>/<category>.npz`. Returns the files.
+    """
     from warp.gripper import load_gripper
     from warp.model import load_model
 
@@ -246,11 +255,14 @@ def build(out: Path, gripper_name: str = "panda", quiet: bool = False) -> list[P
 
     def model(category: str) -> Any:
         if category not in models:
-            models[category] = load_model(category)
+            src = category if models_dir is None else Path(models_dir) / f"{category}.npz"
+            models[category] = load_model(src)
         return models[category]
 
     written = []
     for spec in GRASPS:
+        if only and spec.name not in only:
+            continue
         m = model(spec.category)
         fit = canonical_fit(m)
         T = spec.pose(fit, gripper, spec.opening)
@@ -273,6 +285,8 @@ def build(out: Path, gripper_name: str = "panda", quiet: bool = False) -> list[P
                 file=sys.stderr,
             )
     for name, child_cat, parent_cat, make in PLACEMENTS:
+        if only and name not in only:
+            continue
         cm, pm = model(child_cat), model(parent_cat)
         child, parent = make(cm, pm)
         demo = PlaceDemo.from_fits(
@@ -299,10 +313,13 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=shipped_demos_dir())
     parser.add_argument("--gripper", default="panda")
+    parser.add_argument("--models", type=Path, default=None, help="folder of <category>.npz")
+    parser.add_argument("--only", default="", help="comma-separated demo names")
     parser.add_argument("--quiet", action="store_true")
     args = parser.parse_args(argv)
+    only = tuple(x for x in args.only.split(",") if x)
     try:
-        build(args.out, args.gripper, args.quiet)
+        build(args.out, args.gripper, args.quiet, args.models, only)
     except (WarpError, FileNotFoundError) as exc:
         print(f"build_demos: error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2

@@ -21,14 +21,26 @@ if TYPE_CHECKING:
     from pipeline.run import PipelineConfig
 
 
-def obstacle_points(state: FrameState, min_height: float = 0.005) -> np.ndarray | None:
+def obstacle_points(
+    state: FrameState, min_height: float = 0.005, voxel: float = 0.004
+) -> np.ndarray | None:
     """Observed world points the open gripper must not swallow: the scene above the
-    table (when both are known), else every object's cleaned cloud."""
+    table (when both are known), else every object's cleaned cloud; voxel-downsampled
+    (open3d) so that scoring many candidates stays fast."""
+    import open3d as o3d
+
     if state.scene is not None and state.table is not None and len(state.scene.points):
         pts = np.asarray(state.scene.points, dtype=np.float64)
-        return pts[state.table.distance(pts) > min_height].astype(np.float32)
-    clouds = [o.cloud for o in state.objects if o.cloud is not None and len(o.cloud)]
-    return np.vstack(clouds).astype(np.float32) if clouds else None
+        pts = pts[state.table.distance(pts) > min_height]
+    else:
+        clouds = [o.cloud for o in state.objects if o.cloud is not None and len(o.cloud)]
+        if not clouds:
+            return None
+        pts = np.vstack(clouds).astype(np.float64)
+    if len(pts) == 0:
+        return None
+    pcd = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    return np.asarray(pcd.voxel_down_sample(voxel).points, dtype=np.float32)
 
 
 @dataclass(frozen=True)
