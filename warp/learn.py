@@ -245,6 +245,8 @@ def learn_category(
     X = np.stack(disps)
     d = min(n_components, X.shape[0])
     pca = PCA(n_components=d, svd_solver="full", random_state=seed).fit(X)
+    keep = pca.explained_variance_ > max(float(pca.explained_variance_.max()), 1e-30) * 1e-8
+    keep[0] = True  # numerically zero components are dropped (fewer warps than D)
     meta = {
         "canonical_index": ci,
         "canonical_selection": method,
@@ -258,7 +260,7 @@ def learn_category(
         ],
         "learn_config": asdict(cfg),
         "seed": seed,
-        "explained_variance_ratio": [float(x) for x in pca.explained_variance_ratio_],
+        "explained_variance_ratio": [float(x) for x in pca.explained_variance_ratio_[keep]],
     }
     return CategoryModel(
         category=category,
@@ -266,7 +268,7 @@ def learn_category(
         n_vertices=len(verts),
         faces=np.asarray(cmesh.faces, dtype=np.int64),
         pca_mean=pca.mean_.astype(np.float32),
-        pca_components=pca.components_.astype(np.float32),
-        pca_variances=np.maximum(pca.explained_variance_, 0).astype(np.float32),
+        pca_components=pca.components_[keep].astype(np.float32),
+        pca_variances=np.maximum(pca.explained_variance_[keep], 0).astype(np.float32),
         metadata=meta,
     )
