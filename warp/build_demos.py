@@ -100,8 +100,11 @@ class GraspSpec:
     opening: float
 
 
-def rim_pose(fit: Any, gripper: Any, opening: float, azimuth: float = np.pi) -> np.ndarray:
-    """Top-down on the wall at `azimuth` (radians about z; the mug handle is at 0)."""
+def rim_pose(
+    fit: Any, gripper: Any, opening: float, azimuth: float = np.pi, depth: float = 0.018
+) -> np.ndarray:
+    """Top-down on the wall at `azimuth` (radians about z; the mug handle is at 0), the
+    fingertips `depth` below the rim."""
     mesh = fit.mesh("object")
     top = float(mesh.vertices[:, 2].max())
     radial = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
@@ -110,7 +113,7 @@ def rim_pose(fit: Any, gripper: Any, opening: float, azimuth: float = np.pi) -> 
         raise WarpError(f"build_demos: no wall found on the {fit.category} at the rim")
     mid = 0.5 * (hits[0] + hits[1])
     _, zmax = _pad_extent(gripper, opening)
-    tool = mid * radial + np.array([0.0, 0.0, top - 0.018 + zmax])
+    tool = mid * radial + np.array([0.0, 0.0, top - depth + zmax])
     return _back_off(fit, gripper, _frame([0, 0, -1], radial, tool), opening)
 
 
@@ -140,6 +143,11 @@ def body_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
     return _back_off(fit, gripper, _frame([-1, 0, 0], [0, 1, 0], tool), opening)
 
 
+def shallow_rim_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
+    """Top-down on a sloped rim (bowls), fingertips 1 cm below it."""
+    return rim_pose(fit, gripper, opening, depth=0.01)
+
+
 def wall_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
     """Top-down on the middle of the +x wall."""
     return rim_pose(fit, gripper, opening, azimuth=0.0)
@@ -149,7 +157,7 @@ GRASPS = (
     GraspSpec("mug_rim", "mug", rim_pose, 0.04),
     GraspSpec("mug_handle", "mug", handle_pose, 0.05),
     GraspSpec("cup_rim", "cup", rim_pose, 0.04),
-    GraspSpec("bowl_rim", "bowl", rim_pose, 0.04),
+    GraspSpec("bowl_rim", "bowl", shallow_rim_pose, 0.04),
     GraspSpec("bottle_body", "bottle", body_pose, 0.08),
     GraspSpec("box_wall", "box", wall_pose, 0.04),
 )
