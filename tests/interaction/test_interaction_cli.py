@@ -1,0 +1,134 @@
+"""`iw demo grasp | place | show` and `iw process` writing grasps to all three sinks."""
+
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pipeline.cli import main
+from warp.build_demos import rim_pose
+from warp.interaction import GraspDemo, PlaceDemo, load_demo
+from warp.interaction.fits import canonical_fit
+
+
+@pytest.fixture(scope="module")
+def mug_model():
+    from warp.model import load_model
+
+    return load_model("mug")
+
+
+@pytest.fixture(scope="module")
+def gripper():
+    from warp.gripper import panda
+
+    return panda()
+
+
+def _pose_file(tmp_path: Path, T: np.ndarray, opening: float = 0.04) -> Path:
+    p = tmp_path / "pose.json"
+    p.write_text(json.dumps({"pose": T.tolist(), "opening": opening}))
+    return p
+
+
+def test_demo_grasp_on_the_canonical_mug_and_show(tmp_path, mug_model, gripper, capsys) -> None:
+    T = rim_pose(canonical_fit(mug_model), gripper, 0.04)
+    out = tmp_path / "mug_rim.npz"
+    rc = main(["demo", "grasp", "--category", "mug", "--pose", str(_pose_file(tmp_path, T)),
+               "--out", str(out)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    demo = load_demo(out)
+    assert isinstance(demo, GraspDemo) and demo.name == "mug_rim" and demo.category == "mug"
+    direct = GraspDemo.from_fit(canonical_fit(mug_model), gripper, T, 0.04)
+    np.testing.assert_array_equal(demo.indices, direct.indices)
+
+    rrd = tmp_path / "show.rrd"
+    assert main(["demo", "show", str(out), "--rrd", str(rrd)]) == 0
+    text = capsys.readouterr().out
+    assert "grasp demo 'mug_rim'" in text and rrd.stat().st_size > 0
+    rerun = Path(sys.executable).parent / "rerun"
+    verify = subprocess.run([str(rerun), "rrd", "verify", str(rrd)], capture_output=True, text=True)
+    assert verify.returncode == 0, verify.stderr
+
+
+def test_demo_bad_input_is_one_line(tmp_path, capsys) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text("{not json")
+    rc = main(["demo", "grasp", "--category", "mug", "--pose", str(bad), "--out",
+               str(tmp_path / "x.npz")])  # fmt: skip
+    err = capsys.readouterr().err.strip()
+    assert rc == 2 and err.startswith("iw: error:") and "bad.json" in err and "\n" not in err
+    skew = tmp_path / "skew.json"
+    skew.write_text(json.dumps({"pose": (np.eye(4) * 2).tolist()}))
+    rc = main(["demo", "grasp", "--category", "mug", "--pose", str(skew), "--out",
+               str(tmp_path / "x.npz")])  # fmt: skip
+    assert rc == 2 and "not a rigid" in capsys.readouterr().err
+    corrupt = tmp_path / "c.npz"
+    corrupt.write_bytes(b"PK\x03\x04 broken")
+    assert main(["demo", "show", str(corrupt), "--rrd", str(tmp_path / "c.rrd")]) == 2
+    assert "c.npz" in capsys.readouterr().err
+    assert not (tmp_path / "x.npz").exists()
+
+
+@pytest.mark.slow
+def test_demo_place_from_object_files(tmp_path, capsys) -> None:
+    from warp.procedural import make_mesh
+
+    mug = make_mesh("mug", seed=1)
+    tree = make_mesh("tree", seed=1)
+    # hang the mug somewhere touching the tree: put it on top of the post
+    top = float(tree.vertices[:, 2].max())
+    mug.apply_translation((0.0, 0.0, top - 0.002))
+    mug_file, tree_file = tmp_path / "mug.ply", tmp_path / "tree.ply"
+    mug.export(mug_file)
+    tree.export(tree_file)
+    out = tmp_path / "on_top.npz"
+    rc = main(["demo", "place", "--child", "mug", "--parent", "tree", "--child-object",
+               str(mug_file), "--parent-object", str(tree_file), "--out", str(out)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    demo = load_demo(out)
+    assert isinstance(demo, PlaceDemo) and demo.child_category == "mug"
+    assert main(["demo", "show", str(out), "--rrd", str(tmp_path / "p.rrd")]) == 0
+
+
+@pytest.mark.slow
+def test_process_writes_grasps_to_all_three_sinks(tmp_path, capsys) -> None:
+    rec = tmp_path / "scene.mcap"
+    rc = main(["record", "synthetic", "--out", str(rec), "--objects", "mug,bowl", "--frames",
+               "1", "--seed", "2"])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    rrd, mcap, ann = tmp_path / "o.rrd", tmp_path / "o.mcap", tmp_path / "o.jsonl"
+    rc = main(["process", str(rec), "--detector", "masks", "--rrd", str(rrd), "--mcap",
+               str(mcap), "--annotations", str(ann), "--quiet"])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+
+    from pipeline.sinks.annotations import read_annotations
+    from pipeline.sinks.mcap_readback import read_mcap_messages
+
+    frames = read_annotations(ann)
+    objs = [o for f in frames for o in f["objects"] if o["status"] == "ok"]
+    with_grasps = [o for o in objs if o["grasps"]]
+    assert with_grasps, f"no grasps in {[(o['label'], o['status']) for o in objs]}"
+    for o in with_grasps:
+        g = o["grasps"][0]
+        assert set(g) >= {"pose", "width", "score", "demo", "collision_free"}
+        assert np.asarray(g["pose"]).shape == (4, 4)
+        keys = [(not x["collision_free"], -x["score"]) for x in o["grasps"]]
+        assert keys == sorted(keys), "grasps not best first"
+
+    topics = {t for t, _, _ in read_mcap_messages(mcap)}
+    for o in with_grasps:
+        assert f"/world/objects/{o['id']}/grasps" in topics
+
+    rerun = Path(sys.executable).parent / "rerun"
+    printed = subprocess.run([str(rerun), "rrd", "print", "-vv", str(rrd)], capture_output=True,
+                             text=True, check=True).stdout  # fmt: skip
+    entities = set(re.findall(r"entity_path: (\S+)", printed))
+    for o in with_grasps:
+        assert any(e.startswith(f"/world/objects/{o['id']}/grasps") for e in entities), entities
