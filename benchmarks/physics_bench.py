@@ -1,0 +1,482 @@
+"""Physics benchmark: one-demo placements (paper Table 1) and grasps, checked in pybullet.
+
+Each trial draws unseen objects from a mesh folder laid out like `../shared/data/meshes`
+(ShapeNet mugs/bowls/bottles, Y up, rotated +90 deg about X and scaled to real sizes;
+`tree_simple/` trees; `box/` containers sized to the bottle), renders ONE noisy partial
+view of each object with the project's renderer (`recordings.synthetic`), fits the
+category models (shipped `warp/models/`, learned from procedural shapes, or `--models
+DIR`), transfers the shipped one-demo interaction points (`warp/demos/`, recorded on the
+models' canonical procedural shapes, so never on an object under test) and checks the
+result in physics (`warp.physics`): the child is released at the predicted pose on the
+fixed parent; the gripper closes at the predicted grasp on the true mesh, lifts and
+shakes it.
+
+    .venv/bin/python benchmarks/physics_bench.py                 # default: 3 trials each
+    .venv/bin/python benchmarks/physics_bench.py --trials 100    # the paper's protocol
+    .venv/bin/python benchmarks/physics_bench.py --meshes DIR --seed 3 --json out.json
+
+Start conditions (R-NDF): "upright" = child standing on the table at a random yaw,
+"arbitrary" = child in a uniformly random orientation resting on the table (fitted
+without the upright prior).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from collections import Counter
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial.transform import Rotation
+
+REPO = Path(__file__).resolve().parents[1]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+FORMAT = "iw-physics-bench"
+VERSION = 1
+DEFAULT_MESHES = REPO.parent / "shared" / "data" / "meshes"
+DEFAULT_JSON = REPO / "benchmarks" / "results" / "physics.json"
+
+# Paper (Biza et al. 2023) Table 1, one demonstration: upright / arbitrary success %.
+PAPER = {
+    "mug_on_tree": (86, 83),
+    "bowl_on_mug": (82, 84),
+    "bottle_in_container": (62, 60),
+}
+GRASP_TARGET = 95  # issue 4: target grasp success on unseen objects, %
+
+
+@dataclass(frozen=True)
+class Task:
+    name: str
+    child: str  # category of the child (model name and mesh folder)
+    parent: str  # category of the parent model
+    parent_folder: str  # mesh folder of the parent instances
+    demo: str  # shipped demo file stem
+
+
+TASKS = (
+    Task("mug_on_tree", "mug", "tree", "tree_simple", "mug_on_tree"),
+    Task("bowl_on_mug", "bowl", "mug", "mug", "bowl_on_mug"),
+    Task("bottle_in_container", "bottle", "box", "box", "bottle_in_box"),
+)
+CONDITIONS = ("upright", "arbitrary")
+GRASP_CATEGORIES = ("mug", "bowl", "bottle")
+
+# Real sizes (metres): (quantity, low, high) where quantity is "height" or "across".
+SIZES = {
+    "mug": ("height", 0.08, 0.12),
+    "bowl": ("across", 0.12, 0.20),
+    "bottle": ("height", 0.15, 0.30),
+    "tree": ("height", 0.25, 0.40),
+}
+Y_UP = {"mug", "bowl", "bottle"}  # ShapeNet folders
+
+
+# ----------------------------------------------------------------------------- objects
+def mesh_files(root: Path, folder: str) -> list[Path]:
+    d = root / folder
+    files = sorted(p for p in d.glob("*") if p.suffix.lower() in (".obj", ".stl", ".ply"))
+    if not files:
+        raise SystemExit(f"physics_bench: error: no meshes in {d}")
+    return files
+
+
+def load_raw(path: Path, y_up: bool) -> trimesh.Trimesh:
+    """A mesh file as one Trimesh, Z up (ShapeNet's Y up rotated +90 deg about X)."""
+    mesh = trimesh.load(path, force="mesh", process=False)
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise SystemExit(f"physics_bench: error: {path} holds no triangles")
+    mesh = trimesh.Trimesh(mesh.vertices, mesh.faces, process=True)  # merge soup vertices
+    if y_up:
+        mesh.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [1, 0, 0]))
+    return mesh
+
+
+def canonical(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Resting on z = 0, bounding box centred in x and y (the project's object frame)."""
+    lo, hi = mesh.bounds
+    m = mesh.copy()
+    m.apply_translation([-(lo[0] + hi[0]) / 2, -(lo[1] + hi[1]) / 2, -lo[2]])
+    return m
+
+
+def sized(mesh: trimesh.Trimesh, category: str, rng: np.random.Generator) -> trimesh.Trimesh:
+    """Uniformly scaled to a size drawn from the category's real range."""
+    quantity, lo, hi = SIZES[category]
+    ext = mesh.extents
+    now = ext[2] if quantity == "height" else max(ext[0], ext[1])
+    m = mesh.copy()
+    m.apply_scale(float(rng.uniform(lo, hi)) / float(now))
+    return canonical(m)
+
+
+def container_for(box: trimesh.Trimesh, child: trimesh.Trimesh, rng) -> trimesh.Trimesh:
+    """A container scaled so its smaller opening side is 1.3-1.6x the child's width and
+    its walls at least 40 % of the child's height (a box "a little larger" than it)."""
+    ext = box.extents
+    across = max(child.extents[0], child.extents[1])
+    s_xy = float(rng.uniform(1.3, 1.6)) * across / min(ext[0], ext[1])
+    s_z = max(s_xy, 0.4 * child.extents[2] / ext[2])
+    m = box.copy()
+    m.apply_scale([s_xy, s_xy, s_z])
+    return canonical(m)
+
+
+def random_yaw_pose(rng, xy_centre, spread=0.05) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+    T[:2, 3] = np.asarray(xy_centre) + rng.uniform(-spread, spread, 2)
+    return T
+
+
+def resting_pose(mesh: trimesh.Trimesh, R: np.ndarray, xy) -> np.ndarray:
+    """Rotation R, then moved so the mesh rests on z = 0 with its bounding box at xy."""
+    v = np.asarray(mesh.vertices) @ R.T
+    lo, hi = v.min(0), v.max(0)
+    T = np.eye(4)
+    T[:3, :3] = R
+    T[:3, 3] = [xy[0] - (lo[0] + hi[0]) / 2, xy[1] - (lo[1] + hi[1]) / 2, -lo[2]]
+    return T
+
+
+# ---------------------------------------------------------------------------- perception
+def observe(mesh, T_world_object, rng, noise=True) -> tuple[np.ndarray, np.ndarray]:
+    """One rendered, noisy depth view of the object alone on the table -> (cloud, camera centre)."""
+    from recordings.synthetic import CameraConfig, SceneObject, render_tabletop
+
+    world = mesh.copy()
+    world.apply_transform(T_world_object)
+    lo, hi = world.bounds
+    target = tuple(float(v) for v in (lo + hi) / 2)
+    cam = CameraConfig(
+        distance=float(0.45 + 1.2 * np.linalg.norm(hi - lo)),
+        elevation_deg=float(rng.uniform(25, 55)),
+        azimuth_deg=float(rng.uniform(-180, 180)),
+        target=target,
+    )
+    frame = render_tabletop(
+        [SceneObject("obj", "object", mesh, T_world_object)],
+        n_frames=1,
+        seed=int(rng.integers(2**31)),
+        noise=noise,
+        camera=cam,
+    )[0]
+    mask = (frame.ground_truth.instance_mask == 1) & (frame.depth > 0)
+    v, u = np.nonzero(mask)
+    z = frame.depth[v, u].astype(np.float64)
+    K = frame.K
+    pc = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
+    T = frame.world_from_camera()
+    pts = pc @ T[:3, :3].T + T[:3, 3]
+    return pts.astype(np.float32), T[:3, 3].copy()
+
+
+def fit(model, cloud, camera, upright: bool, seed: int):
+    from warp.fit import FitConfig, fit_shape
+
+    cfg = FitConfig(
+        upright=upright,
+        up=(0.0, 0.0, 1.0) if upright else None,
+        camera=camera,
+        seed=seed,
+    )
+    return fit_shape(model, cloud, cfg)
+
+
+# -------------------------------------------------------------------------------- trials
+def placement_trial(task, condition, k, ctx) -> dict:
+    from warp.physics import check_placement
+
+    rng = np.random.default_rng([ctx.seed, TASKS.index(task), CONDITIONS.index(condition), k])
+    files_c = ctx.files[task.child]
+    files_p = ctx.files[task.parent_folder]
+    fc = files_c[int(rng.integers(len(files_c)))]
+    fp = files_p[int(rng.integers(len(files_p)))]
+    child = sized(ctx.raw(fc, task.child in Y_UP), task.child, rng)
+    parent_raw = ctx.raw(fp, task.parent_folder in Y_UP)
+    if task.parent_folder == "box":
+        parent = container_for(canonical(parent_raw), child, rng)
+    else:
+        parent = sized(canonical(parent_raw), task.parent, rng)
+    T_parent = random_yaw_pose(rng, (0.0, 0.25))
+    if condition == "upright":
+        R = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+    else:
+        R = Rotation.random(random_state=int(rng.integers(2**31))).as_matrix()
+    T_child = resting_pose(child, R, (0.0, -0.2) + rng.uniform(-0.05, 0.05, 2))
+    rec = {
+        "task": task.name,
+        "condition": condition,
+        "trial": k,
+        "child": fc.name,
+        "parent": fp.name,
+    }
+    try:
+        cloud_c, cam_c = observe(child, T_child, rng, ctx.noise)
+        cloud_p, cam_p = observe(parent, T_parent, rng, ctx.noise)
+        fit_c = fit(ctx.model(task.child), cloud_c, cam_c, condition == "upright", ctx.seed + k)
+        fit_p = fit(ctx.model(task.parent), cloud_p, cam_p, True, ctx.seed + k)
+        placement = ctx.place_demo(task.demo).transfer(fit_c, fit_p)
+    except Exception as exc:  # a failed fit or transfer is a failed trial, with its reason
+        return {**rec, "success": False, "reason": f"perception: {type(exc).__name__}: {exc}"}
+    # move the TRUE child by the motion predicted for its fitted frame
+    motion = placement.T_world_child @ np.linalg.inv(fit_c.T_world_object)
+    T_new = motion @ T_child
+    out = check_placement(child, T_new, parent, T_parent, ctx.place_config)
+    return {
+        **rec,
+        "success": out.success,
+        "reason": out.reason,
+        "penetration_mm": round(out.penetration * 1000, 2),
+        "drop_mm": round(out.drop * 1000, 1),
+        "fit_confidence": [round(float(fit_c.confidence), 3), round(float(fit_p.confidence), 3)],
+    }
+
+
+def grasp_trial(category, k, ctx) -> dict:
+    from warp.interaction import rank_grasps
+    from warp.physics import check_grasp
+
+    rng = np.random.default_rng([ctx.seed, 100 + GRASP_CATEGORIES.index(category), k])
+    files = ctx.files[category]
+    f = files[int(rng.integers(len(files)))]
+    mesh = sized(ctx.raw(f, category in Y_UP), category, rng)
+    T_obj = random_yaw_pose(rng, (0.0, 0.0))
+    rec = {"category": category, "trial": k, "object": f.name}
+    try:
+        cloud, cam = observe(mesh, T_obj, rng, ctx.noise)
+        fitted = fit(ctx.model(category), cloud, cam, True, ctx.seed + k)
+        up = np.array([0.0, 0.0, 1.0])
+        grasps = rank_grasps(
+            ctx.grasp_demos(category), fitted, ctx.gripper, cloud=cloud, up=up, table=(up, 0.0)
+        )
+    except Exception as exc:
+        return {**rec, "success": False, "reason": f"perception: {type(exc).__name__}: {exc}"}
+    if not grasps:
+        return {**rec, "success": False, "reason": "no grasp"}
+    g = grasps[0]
+    out = check_grasp(
+        mesh, T_obj, ctx.gripper, g.T_world_gripper, g.width, ctx.grasp_config, seed=k
+    )
+    return {
+        **rec,
+        "success": out.success,
+        "reason": out.reason,
+        "demo": g.demo,
+        "collision_free": bool(g.collision_free),
+        "penetration_mm": round(out.penetration * 1000, 2),
+        "rise_mm": round(out.rise * 1000, 1),
+    }
+
+
+class Context:
+    """Loaded models, demos, gripper, mesh lists and physics configs (one per run)."""
+
+    def __init__(self, args) -> None:
+        from warp.gripper import load_gripper
+        from warp.physics import GraspCheckConfig, PlaceCheckConfig, WorldConfig
+
+        self.seed = args.seed
+        self.noise = not args.no_noise
+        self.models_dir = args.models
+        self.demos_dir = args.demos
+        world = WorldConfig(cache_dir=args.cache)
+        self.place_config = PlaceCheckConfig(world=world)
+        self.grasp_config = GraspCheckConfig(world=world)
+        self.gripper = load_gripper(args.gripper)
+        folders = {t.child for t in args.tasks} | {t.parent_folder for t in args.tasks}
+        folders |= set(args.grasp)
+        self.files = {f: mesh_files(args.meshes, f) for f in sorted(folders)}
+        self._raw: dict = {}
+        self._models: dict = {}
+        self._demos = None
+
+    def raw(self, path: Path, y_up: bool) -> trimesh.Trimesh:
+        if path not in self._raw:
+            self._raw[path] = load_raw(path, y_up)
+        return self._raw[path]
+
+    def model(self, category: str):
+        from warp.model import load_model
+
+        if category not in self._models:
+            src = category if self.models_dir is None else self.models_dir / f"{category}.npz"
+            self._models[category] = load_model(src)
+        return self._models[category]
+
+    def demos(self) -> list:
+        from warp.interaction import load_demos
+
+        if self._demos is None:
+            self._demos = load_demos(self.demos_dir)
+        return self._demos
+
+    def place_demo(self, name: str):
+        from warp.interaction import PlaceDemo
+
+        for d in self.demos():
+            if isinstance(d, PlaceDemo) and d.name == name:
+                return d
+        raise LookupError(f"no placement demo named {name!r} in {self.demos_dir or 'warp/demos'}")
+
+    def grasp_demos(self, category: str) -> list:
+        from warp.interaction import GraspDemo
+
+        return [d for d in self.demos() if isinstance(d, GraspDemo) and d.category == category]
+
+
+# ------------------------------------------------------------------------------- report
+def summarise(records: list[dict], args, seconds: float) -> dict:
+    placement = {}
+    for task in args.tasks:
+        entry: dict = {"trials": args.trials}
+        for cond in args.conditions:
+            rs = [r for r in records if r.get("task") == task.name and r["condition"] == cond]
+            entry[cond] = sum(r["success"] for r in rs) / len(rs) if rs else None
+            entry[f"{cond}_failures"] = dict(
+                Counter(r["reason"].split(":")[0] for r in rs if not r["success"])
+            )
+        entry["paper"] = {
+            "upright": PAPER[task.name][0] / 100,
+            "arbitrary": PAPER[task.name][1] / 100,
+        }
+        placement[task.name] = entry
+    grasp = {}
+    for cat in args.grasp:
+        rs = [r for r in records if r.get("category") == cat]
+        grasp[cat] = {
+            "rate": sum(r["success"] for r in rs) / len(rs) if rs else None,
+            "trials": len(rs),
+            "failures": dict(Counter(r["reason"].split(":")[0] for r in rs if not r["success"])),
+        }
+    return {
+        "format": FORMAT,
+        "version": VERSION,
+        "placement": placement,
+        "grasp": grasp,
+        "grasp_target": GRASP_TARGET / 100,
+        "config": {
+            "trials": args.trials,
+            "seed": args.seed,
+            "meshes": str(args.meshes),
+            "models": str(args.models or "shipped (warp/models, procedural training shapes)"),
+            "demos": str(args.demos or "shipped (warp/demos, one per task)"),
+            "gripper": args.gripper,
+            "noise": not args.no_noise,
+            "conditions": list(args.conditions),
+        },
+        "seconds": round(seconds, 1),
+        "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}",
+        "records": records,
+    }
+
+
+def pct(v) -> str:
+    return "  -" if v is None else f"{100 * v:3.0f}"
+
+
+def table(summary: dict) -> str:
+    lines = [
+        "Placement success % (1 demo)     ours up / arb     paper up / arb    trials",
+    ]
+    for name, e in summary["placement"].items():
+        up, arb = PAPER[name]
+        lines.append(
+            f"  {name:<28}   {pct(e.get('upright'))} / {pct(e.get('arbitrary'))}"
+            f"          {up:3d} / {arb:3d}      {e['trials']:4d}"
+        )
+    lines.append("Grasp success %                  ours              target            trials")
+    for cat, e in summary["grasp"].items():
+        lines.append(
+            f"  {cat:<28}   {pct(e['rate'])}                 {GRASP_TARGET:3d}              {e['trials']:4d}"
+        )
+    return "\n".join(lines)
+
+
+def parse(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument(
+        "--meshes", type=Path, default=DEFAULT_MESHES, help="folder like ../shared/data/meshes"
+    )
+    ap.add_argument(
+        "--trials", type=int, default=3, help="trials per task and start condition (paper: 100)"
+    )
+    ap.add_argument(
+        "--grasp-trials", type=int, default=None, help="per category (default: --trials)"
+    )
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", type=Path, default=DEFAULT_JSON)
+    ap.add_argument(
+        "--models", type=Path, default=None, help="folder of <category>.npz (default: shipped)"
+    )
+    ap.add_argument("--demos", type=Path, default=None, help="demo folder (default: shipped)")
+    ap.add_argument("--gripper", default="panda")
+    ap.add_argument("--cache", type=Path, default=None, help="V-HACD cache folder")
+    ap.add_argument("--tasks", default=",".join(t.name for t in TASKS))
+    ap.add_argument("--conditions", default=",".join(CONDITIONS))
+    ap.add_argument(
+        "--grasp", default=",".join(GRASP_CATEGORIES), help="grasp categories ('' = none)"
+    )
+    ap.add_argument("--no-noise", action="store_true", help="render without depth noise")
+    ap.add_argument("--quiet", action="store_true")
+    args = ap.parse_args(argv)
+    by_name = {t.name: t for t in TASKS}
+    names = [n for n in args.tasks.split(",") if n]
+    unknown = [n for n in names if n not in by_name]
+    if unknown:
+        ap.error(f"unknown task(s) {', '.join(unknown)}; known: {', '.join(by_name)}")
+    args.tasks = [by_name[n] for n in names]
+    args.conditions = [c for c in args.conditions.split(",") if c]
+    if any(c not in CONDITIONS for c in args.conditions):
+        ap.error(f"conditions must be among {', '.join(CONDITIONS)}")
+    args.grasp = [c for c in args.grasp.split(",") if c]
+    if any(c not in GRASP_CATEGORIES for c in args.grasp):
+        ap.error(f"grasp categories must be among {', '.join(GRASP_CATEGORIES)}")
+    if args.trials < 1:
+        ap.error("--trials must be >= 1")
+    if args.grasp_trials is None:
+        args.grasp_trials = args.trials
+    if not args.meshes.is_dir():
+        ap.error(f"mesh folder not found: {args.meshes}")
+    return args
+
+
+def main(argv=None) -> int:
+    args = parse(argv)
+    from tqdm import tqdm
+
+    from warp.physics.convex import quiet_native_stdout
+
+    ctx = Context(args)
+    jobs = [
+        ("place", t, c, k) for t in args.tasks for c in args.conditions for k in range(args.trials)
+    ]
+    jobs += [("grasp", c, None, k) for c in args.grasp for k in range(args.grasp_trials)]
+    t0 = time.perf_counter()
+    records = []
+    bar = tqdm(jobs, unit="trial", disable=args.quiet or not sys.stderr.isatty())
+    for kind, a, b, k in bar:
+        with quiet_native_stdout():
+            rec = placement_trial(a, b, k, ctx) if kind == "place" else grasp_trial(a, k, ctx)
+        records.append(rec)
+        bar.set_postfix_str(
+            f"{a.name if kind == 'place' else a} {'ok' if rec['success'] else rec['reason'][:24]}"
+        )
+    summary = summarise(records, args, time.perf_counter() - t0)
+    print(table(summary))
+    print(f"{len(jobs)} trials in {summary['seconds']:.0f} s; results: {args.json}")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(summary, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
