@@ -4,8 +4,10 @@ For every shipped demo, the demo is transferred to fits of its category model at
 random latents (drawn from the PCA variances), scales and poses, and the seconds
 per transfer are measured (median and p90 over `--repeats` fits). A grasp transfer
 is everything `GraspDemo.transfer` does: Kabsch, finger opening, and the score
-with the collision checks against the fitted object (and, with `--cloud`, against
-an observed cloud of 20k points and the table). A placement transfer is
+with the collision checks against the fitted object and the table; `with_cloud`
+also against an observed cloud of `--cloud-points` points drawn from the object's
+own surface, all near the gripper: the worst case (the pipeline voxel-downsamples
+the scene to 4 mm first). A placement transfer is
 `PlaceDemo.transfer`: re-anchoring the virtual points and Kabsch.
 
 Targets: grasp <= 5 ms, placement <= 2 ms (paper: 10 ms and 3 ms).
@@ -54,7 +56,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--demos", type=Path, default=None, help="demo folder (default: shipped)")
     parser.add_argument("--models", type=Path, default=None, help="folder of <category>.npz")
     parser.add_argument("--gripper", default="panda")
-    parser.add_argument("--cloud", action="store_true", help="also score against a 20k cloud")
+    parser.add_argument(
+        "--cloud-points",
+        type=int,
+        default=5000,
+        help="observed cloud size for the with_cloud timing",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path, default=REPO / "benchmarks/results/interaction.json")
     args = parser.parse_args(argv)
@@ -78,19 +85,22 @@ def main(argv: list[str] | None = None) -> int:
             m = model(demo.category)
             fits = [random_fit(m, rng) for _ in range(args.repeats)]
             table = (np.array([0.0, 0.0, 1.0]), 0.0)
-            cloud = None
-            times, free = [], 0
+            times, times_cloud, free = [], [], 0
+            demo.transfer(fits[0], gripper)  # first call pays for imports
             for fit in fits:
-                if args.cloud:
-                    idx = rng.choice(len(fit.points), size=20000)
-                    cloud = fit.points[idx] + rng.normal(scale=1e-3, size=(20000, 3))
-                demo.transfer(fit, gripper)  # warm caches of the first call's imports
                 t0 = time.perf_counter()
-                g = demo.transfer(fit, gripper, cloud=cloud, table=table)
+                g = demo.transfer(fit, gripper, table=table)
                 times.append(time.perf_counter() - t0)
                 free += int(g.collision_free)
+                idx = rng.choice(len(fit.points), size=args.cloud_points)
+                cloud = fit.points[idx] + rng.normal(scale=1e-3, size=(args.cloud_points, 3))
+                cloud = cloud.astype(np.float32)
+                t0 = time.perf_counter()
+                demo.transfer(fit, gripper, cloud=cloud, table=table)
+                times_cloud.append(time.perf_counter() - t0)
             results["grasp"][demo.name] = {
                 **stats(times),
+                "with_cloud": stats(times_cloud),
                 "category": demo.category,
                 "collision_free_fraction": free / len(fits),
             }
@@ -115,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
             "grasp": max(all_g, default=None),
             "placement": max(all_p, default=None),
         },
-        "with_cloud": bool(args.cloud),
+        "cloud_points": args.cloud_points,
         "repeats": args.repeats,
         "machine": {"cpus": os.cpu_count(), "platform": platform.platform()},
         **results,

@@ -72,14 +72,45 @@ def _fits_at(recording: Path, at: float, categories: tuple[str, ...], detector: 
     return [(o.id, o.fit) for o in state.objects if o.status == "ok" and o.fit is not None]
 
 
-def _pick(fits: list, category: str, source: str):
+def _candidates(fits: list, category: str, source: str) -> list:
     from warp.errors import WarpError
 
-    found = [(i, f) for i, f in fits if f.category == category]
+    found = [f for _, f in fits if f.category == category]
     if not found:
         seen = ", ".join(sorted({f.category for _, f in fits})) or "none"
         raise WarpError(f"{source}: no {category} fitted in that frame (found: {seen})")
-    return max(found, key=lambda x: x[1].confidence)[1]
+    return found
+
+
+def _pick(fits: list, category: str, source: str, near=None):
+    """The fit of `category` closest to the point `near` (else the most confident)."""
+    import numpy as np
+
+    found = _candidates(fits, category, source)
+    if near is None:
+        return max(found, key=lambda f: f.confidence)
+    p = np.asarray(near, dtype=np.float64)
+    return min(found, key=lambda f: float(np.linalg.norm(f.points - p, axis=1).min()))
+
+
+def _pick_pair(fits: list, child: str, parent: str, source: str):
+    """The (child, parent) fits that come closest to each other (the placed pair)."""
+    from scipy.spatial import cKDTree
+
+    best, gap = None, float("inf")
+    for p in _candidates(fits, parent, source):
+        tree = cKDTree(p.points)
+        for c in _candidates(fits, child, source):
+            if c is p:
+                continue
+            d = float(tree.query(c.points)[0].min())
+            if d < gap:
+                best, gap = (c, p), d
+    if best is None:
+        from warp.errors import WarpError
+
+        raise WarpError(f"{source}: no {child} and {parent} pair fitted in that frame")
+    return best
 
 
 @demo_app.command("grasp")
@@ -117,10 +148,9 @@ def grasp(
         iw demo grasp --category mug --pose grasp.json --from scene.mcap --at 2.5 --out d.npz
     """
     from warp.gripper import load_gripper
-    from warp.model import load_model
-
     from warp.interaction import GraspDemo
     from warp.interaction.fits import canonical_fit, fit_object, object_points
+    from warp.model import load_model
 
     T, pose_opening = _read_pose(pose)
     model = load_model(category)
@@ -129,6 +159,7 @@ def grasp(
             _fits_at(from_recording, at, (model.category,), detector, seed),
             model.category,
             str(from_recording),
+            near=T[:3, 3],
         )
     elif object_file is not None:
         fit = fit_object(model, object_points(object_file, seed=seed), seed=seed)
@@ -176,22 +207,26 @@ def place(
         iw demo place --child mug --parent tree --child-object mug.ply \\
             --parent-object tree.ply --out mug_tree.npz
     """
-    from warp.model import load_model
+    import numpy as np
 
     from warp.errors import WarpError
     from warp.interaction import PlaceDemo, PlaceDemoConfig
     from warp.interaction.fits import fit_object, object_points
+    from warp.model import load_model
 
     cm, pm = load_model(child), load_model(parent)
     initial = None
     if from_recording is not None:
         cats = tuple(dict.fromkeys((cm.category, pm.category)))
         fits = _fits_at(from_recording, at, cats, detector, seed)
-        child_fit = _pick(fits, cm.category, str(from_recording))
-        parent_fit = _pick(fits, pm.category, str(from_recording))
+        child_fit, parent_fit = _pick_pair(fits, cm.category, pm.category, str(from_recording))
         if initial_at is not None:
             first = _fits_at(from_recording, initial_at, (cm.category,), detector, seed)
-            initial = _pick(first, cm.category, str(from_recording))
+            # the child in its initial state: the one whose shape is most like the placed one
+            initial = min(
+                _candidates(first, cm.category, str(from_recording)),
+                key=lambda f: float(np.abs(f.latent - child_fit.latent).sum()),
+            )
     elif child_object is not None and parent_object is not None:
         child_fit = fit_object(cm, object_points(child_object, seed=seed), seed=seed)
         parent_fit = fit_object(pm, object_points(parent_object, seed=seed), seed=seed)
@@ -283,10 +318,9 @@ def _log_mesh(rr, rec, path: str, mesh, color) -> None:
 
 def _show_grasp(demo, demo_file: Path, rrd: Path | None, gripper_name: str | None) -> None:
     from warp.gripper import load_gripper
-    from warp.model import load_model
-
     from warp.interaction.fits import canonical_fit
     from warp.kabsch import transform_points
+    from warp.model import load_model
 
     g = load_gripper(gripper_name or demo.gripper)
     rr, rec = _rerun(demo.name, rrd)
@@ -319,10 +353,10 @@ def _show_grasp(demo, demo_file: Path, rrd: Path | None, gripper_name: str | Non
 
 def _show_place(demo, demo_file: Path, rrd: Path | None) -> None:
     import numpy as np
-    from warp.model import load_model
 
     from warp.interaction.fits import canonical_fit
     from warp.kabsch import transform_points
+    from warp.model import load_model
 
     rr, rec = _rerun(demo.name, rrd)
     parent = canonical_fit(load_model(demo.parent_category))

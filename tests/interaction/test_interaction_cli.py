@@ -132,3 +132,44 @@ def test_process_writes_grasps_to_all_three_sinks(tmp_path, capsys) -> None:
     entities = set(re.findall(r"entity_path: (\S+)", printed))
     for o in with_grasps:
         assert any(e.startswith(f"/world/objects/{o['id']}/grasps") for e in entities), entities
+
+
+@pytest.mark.slow
+def test_demos_from_a_recording(tmp_path, capsys) -> None:
+    """`--from REC --at T`: the mug hung on the tree is seen, fitted, and recorded."""
+    from recordings import write_ros2_mcap
+    from recordings.synthetic import SceneObject, render_tabletop
+    from warp.build_demos import mug_on_tree, rim_pose
+    from warp.gripper import panda
+    from warp.interaction.fits import canonical_fit
+    from warp.model import load_model
+
+    mug_m, tree_m = load_model("mug"), load_model("tree")
+    hung, tree_fit = mug_on_tree(mug_m, tree_m)
+    T_tree = np.eye(4)
+    T_tree[:3, 3] = (0.05, 0.0, 0.0)
+    objects = [
+        SceneObject("tree_0", "tree", tree_fit.mesh("object"), T_tree),
+        SceneObject("mug_1", "mug", hung.mesh("object"), T_tree @ hung.T_world_object),
+    ]
+    T2 = np.eye(4)
+    T2[:3, 3] = (-0.1, -0.15, 0.0)
+    objects.append(SceneObject("mug_2", "mug", canonical_fit(mug_m).mesh("object"), T2))
+    rec = write_ros2_mcap(tmp_path / "hang.mcap", render_tabletop(objects, seed=1, noise=False))
+
+    out = tmp_path / "hang.npz"
+    rc = main(["demo", "place", "--child", "mug", "--parent", "tree", "--from", str(rec),
+               "--at", "0", "--detector", "masks", "--out", str(out)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    demo = load_demo(out)
+    assert isinstance(demo, PlaceDemo) and demo.parent_category == "tree"
+
+    # a grasp on the standing mug of the same recording (the fitted one nearest the pose)
+    T = T2 @ rim_pose(canonical_fit(mug_m), panda(), 0.04)
+    rc = main(["demo", "grasp", "--category", "mug", "--from", str(rec), "--at", "0",
+               "--detector", "masks", "--pose", str(_pose_file(tmp_path, T)),
+               "--out", str(tmp_path / "g.npz")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc == 0, err
+    g = load_demo(tmp_path / "g.npz")
+    assert isinstance(g, GraspDemo) and g.n_points == mug_m.n_points
