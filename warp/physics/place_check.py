@@ -1,7 +1,8 @@
 """Placement check, the R-NDF / Interaction Warping simulated protocol (paper Table 1).
 
-The parent (tree, mug, container) is fixed at its pose on the table; the child is put
-at the predicted pose and released. It fails at once if it starts interpenetrating the
+The parent (tree, mug, container) is fixed at its pose on the table (as its exact
+triangle mesh, see `WorldConfig.exact_static`); the child (V-HACD hulls) is put at the
+predicted pose and released. It fails at once if it starts interpenetrating the
 parent or the table by more than `max_penetration` (measured with pybullet closest
 points before any step, so a prediction cannot "succeed" by being pushed out of a
 collision); otherwise the world runs for `settle_s` seconds and the placement succeeds

@@ -28,6 +28,11 @@ class WorldConfig:
     table_friction: float = 0.6
     cache_dir: Path | None = None  # V-HACD cache; None = convex.default_cache_dir()
     vhacd: VhacdConfig = VhacdConfig()
+    # Static bodies (mass 0: the table-fixed parent) as their exact triangle mesh rather
+    # than V-HACD hulls: Bullet collides convex bodies with static concave meshes, and the
+    # hulls' voxel inflation (~1 voxel, 2-3 mm on a mug-sized object) would otherwise
+    # read as penetration of a child resting correctly on a thin branch or wall.
+    exact_static: bool = True
 
 
 @dataclass(frozen=True)
@@ -103,14 +108,26 @@ class World:
         mass: float,
         friction: float = 0.8,
     ) -> Body:
-        """A mesh body as a compound of V-HACD hulls; `mass` 0 makes it static."""
+        """A mesh body as a compound of V-HACD hulls; `mass` 0 makes it static (then, with
+        `exact_static`, the exact triangle mesh)."""
         import pybullet
 
+        c = self.client
+        if mass == 0.0 and self.config.exact_static:
+            shape = c.createCollisionShape(
+                pybullet.GEOM_MESH,
+                vertices=np.asarray(mesh.vertices, dtype=np.float64).tolist(),
+                indices=np.asarray(mesh.faces, dtype=np.int64).reshape(-1).tolist(),
+                flags=pybullet.GEOM_FORCE_CONCAVE_TRIMESH,
+            )
+            pos, quat = pose_to_bullet(T_world_object)
+            body = c.createMultiBody(0.0, shape, basePosition=pos, baseOrientation=quat)
+            c.changeDynamics(body, -1, lateralFriction=friction)
+            return Body(id=body, com=np.zeros(3))
         parts = convex_decomposition(
             mesh, cache_dir=self.config.cache_dir, config=self.config.vhacd
         )
         com = parts.center_of_mass()
-        c = self.client
         shape = c.createCollisionShape(
             pybullet.GEOM_MESH,
             fileName=str(parts.path),
