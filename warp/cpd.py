@@ -3,7 +3,7 @@
 Written here (not pycpd/cycpd) because the reference's cycpd took 56-91 s per warp of a
 ~10k-point canonical cloud; this version keeps the Gaussian kernel as a rank-k
 eigen-decomposition from a Nystrom approximation (never forming the N x N matrix), runs
-the E-step as float32 matrix products and the M-step in float64 through the Woodbury
+the E-step as float32 matrix products on big clouds and the M-step in float64 through the Woodbury
 identity, on CPU or CUDA. With `n_eig=None` it solves the exact full-kernel M-step, which
 is what pycpd's `DeformableRegistration` does (the tests compare the two).
 """
@@ -70,13 +70,25 @@ def low_rank_kernel(
     return q[:, keep].contiguous(), s[keep].contiguous()
 
 
-def _extend(points: torch.Tensor, ctrl: torch.Tensor, W: torch.Tensor, beta: float) -> torch.Tensor:
-    """Displacements sum_j G(p, ctrl_j) W_j at `points`, in chunks (memory bounded)."""
-    out = []
-    c32, w32 = ctrl.to(torch.float32), W.to(torch.float32)
-    for i in range(0, points.shape[0], 8192):
-        out.append(gaussian_kernel(points[i : i + 8192].to(torch.float32), c32, beta) @ w32)
-    return torch.cat(out).to(points.dtype)
+def _extend(
+    points: torch.Tensor, ctrl: torch.Tensor, disp: torch.Tensor, k: int = 8
+) -> torch.Tensor:
+    """Displacements at `points` interpolated from the control points' displacements.
+
+    Gaussian-weighted k nearest controls, width = the controls' median spacing. (The
+    kernel expansion sum_j G(p, y_j) W_j is ill-conditioned for small alpha: W is huge
+    and alternating, so between controls it rings; a local average is smooth.)"""
+    from scipy.spatial import cKDTree
+
+    c = ctrl.detach().cpu().numpy()
+    tree = cKDTree(c)
+    h = float(np.median(tree.query(c, k=2)[0][:, 1])) + 1e-12
+    d, j = tree.query(points.detach().cpu().numpy(), k=min(k, len(c)))
+    w = np.exp(-0.5 * (d / h) ** 2) + 1e-12
+    w /= w.sum(1, keepdims=True)
+    dd = disp.detach().cpu().numpy()
+    out = (w[..., None] * dd[j]).sum(1)
+    return torch.as_tensor(out, dtype=points.dtype, device=points.device)
 
 
 def cpd_deform(
@@ -101,8 +113,7 @@ def cpd_deform(
     than `tolerance` or after `max_iterations`. `n_eig=None` uses the full N x N kernel
     (exact; small clouds only). Same conventions as pycpd (X = target, Y = source).
     `n_control`: run the EM on that many seeded random source points and move every
-    source point by the same coherent field, v(y) = sum_j G(y, y_j) W_j (the CPD
-    displacement is defined everywhere, so this is the method's own interpolation).
+    other source point with its nearest controls (smooth local interpolation).
     The result is float64 when the source is float64, else float32.
     """
     out_dtype = (
@@ -140,7 +151,9 @@ def cpd_deform(
         Q = S = None
     else:
         Q, S = low_rank_kernel(Y, beta, int(n_eig), seed=seed)
-    X32 = X.to(torch.float32)
+    # float32 E-step for big problems (speed, memory); float64 when small (exactness).
+    e_dtype = torch.float64 if M * N <= 4_000_000 else torch.float32
+    X32 = X.to(e_dtype)
     xx32 = (X32 * X32).sum(1)
     xPx_base = (X * X).sum(1)
     TY = Y.clone()
@@ -149,7 +162,7 @@ def cpd_deform(
     it, diff = 0, math.inf
     while it < max_iterations and diff > tolerance:
         # E-step (float32): posterior of each target point over the source points.
-        TY32 = TY.to(torch.float32)
+        TY32 = TY.to(e_dtype)
         d2 = torch.addmm((TY32 * TY32).sum(1)[:, None] + xx32[None, :], TY32, X32.T, alpha=-2.0)
         d2.clamp_min_(0)
         P = torch.exp_(d2.mul_(-1.0 / (2.0 * sigma2)))
@@ -184,10 +197,7 @@ def cpd_deform(
         diff = abs(sigma2 - prev)
         it += 1
     if Y_all is not None:
-        # Low-rank: project W on the kept eigenvectors so the extension agrees with
-        # Q S Q^T W at the control points (Nystrom extension of the eigenvectors).
-        Wk = W if full else Q @ (Q.T @ W)
-        TY = Y_all + (W.new_zeros(()) if it == 0 else _extend(Y_all, Y, Wk, beta))
+        TY = Y_all + _extend(Y_all, Y, TY - Y)
     pts = (TY + centre).to(out_dtype)
     if return_result:
         return CPDResult(pts, float(sigma2), it, diff <= tolerance)
