@@ -46,6 +46,31 @@ class PlaceOutcome:
     T_world_child_final: np.ndarray  # (4, 4) pose after settling
 
 
+def _penetration(
+    w: World, child_mesh, T_child, child_id, parent_mesh, T_parent, parent_id
+) -> float:
+    """Child/parent interpenetration before release, from pybullet closest points.
+
+    Measured twice, each time exact on one side: child hulls against the exact parent,
+    and the exact child (a probe, removed again) against the parent's hulls. V-HACD
+    artefacts (voxel inflation, a hull's chord across a mug handle's opening) only add
+    depth, so the smaller reading is the better estimate of the true depth.
+    """
+    one = w.penetration(child_id, parent_id)
+    probe_child = w.add_mesh(child_mesh, T_child, mass=0.0, exact=True)
+    probe_parent = w.add_mesh(parent_mesh, T_parent, mass=0.0, exact=False)
+    other = w.penetration(probe_child.id, probe_parent.id)
+    w.remove(probe_child.id)
+    w.remove(probe_parent.id)
+    return min(one, other)
+
+
+def _table_penetration(mesh: trimesh.Trimesh, T_world: np.ndarray) -> float:
+    """How far the exact mesh reaches below the table plane z = 0, metres."""
+    z = np.asarray(mesh.vertices) @ np.asarray(T_world)[2, :3] + np.asarray(T_world)[2, 3]
+    return max(0.0, -float(z.min()))
+
+
 def check_placement(
     child_mesh: trimesh.Trimesh,
     T_world_child: np.ndarray,
@@ -64,7 +89,12 @@ def check_placement(
         child = w.add_mesh(
             child_mesh, T_world_child, mass=config.child_mass, friction=config.friction
         )
-        pen = max(w.penetration(child.id, parent.id), w.penetration(child.id, table))
+        pen = max(
+            _penetration(
+                w, child_mesh, T_world_child, child.id, parent_mesh, T_world_parent, parent.id
+            ),
+            _table_penetration(child_mesh, T_world_child),
+        )
         if pen > config.max_penetration:
             return PlaceOutcome(False, "penetration", pen, 0.0, True, False, T_world_child)
         z0 = (T_world_child @ np.append(child.com, 1.0))[2]

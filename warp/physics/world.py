@@ -107,13 +107,16 @@ class World:
         *,
         mass: float,
         friction: float = 0.8,
+        exact: bool | None = None,
     ) -> Body:
-        """A mesh body as a compound of V-HACD hulls; `mass` 0 makes it static (then, with
-        `exact_static`, the exact triangle mesh)."""
+        """A mesh body as a compound of V-HACD hulls; `mass` 0 makes it static, and a
+        static body is its exact triangle mesh when `exact` (default `exact_static`)."""
         import pybullet
 
         c = self.client
-        if mass == 0.0 and self.config.exact_static:
+        if exact is None:
+            exact = self.config.exact_static
+        if mass == 0.0 and exact:
             shape = c.createCollisionShape(
                 pybullet.GEOM_MESH,
                 vertices=np.asarray(mesh.vertices, dtype=np.float64).tolist(),
@@ -159,6 +162,9 @@ class World:
         if not pts:
             return 0.0
         return max(0.0, -min(p[8] for p in pts))
+
+    def remove(self, body: int) -> None:
+        self.client.removeBody(body)
 
     def touching(self, a: int, b: int, tolerance: float = 0.002) -> bool:
         """Whether `a` and `b` are within `tolerance` metres of each other."""
