@@ -35,6 +35,8 @@ import numpy as np
 import trimesh
 from scipy.spatial.transform import Rotation
 
+from warp.physics.convex import quiet_native_stdout
+
 REPO = Path(__file__).resolve().parents[1]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
@@ -298,6 +300,7 @@ class Context:
         self._raw: dict = {}
         self._models: dict = {}
         self._demos = None
+        self.demos_rebuilt = False
 
     def raw(self, path: Path, y_up: bool) -> trimesh.Trimesh:
         if path not in self._raw:
@@ -313,11 +316,41 @@ class Context:
         return self._models[category]
 
     def demos(self) -> list:
+        """The demos; shipped ones are rebuilt (same code, `warp.build_demos`) into a
+        temporary folder when they were not made on the models in use."""
+        import tempfile
+
+        from warp.build_demos import build
         from warp.interaction import load_demos
 
         if self._demos is None:
-            self._demos = load_demos(self.demos_dir)
+            demos = load_demos(self.demos_dir)
+            if self.demos_dir is None and not all(self._matches(d) for d in demos):
+                with tempfile.TemporaryDirectory() as tmp:
+                    with quiet_native_stdout():
+                        build(Path(tmp), quiet=True, models_dir=self.models_dir)
+                    demos = load_demos(tmp)
+                self.demos_rebuilt = True
+            self._demos = demos
         return self._demos
+
+    def _matches(self, demo) -> bool:
+        """Whether a demo's recorded model fingerprints are those of the models in use."""
+        from warp.build_demos import model_fingerprint
+        from warp.interaction import GraspDemo
+
+        m = demo.metadata
+        if isinstance(demo, GraspDemo):
+            pairs = [(demo.category, m.get("model_fingerprint"))]
+        else:
+            pairs = [
+                (demo.child_category, m.get("child_model_fingerprint")),
+                (demo.parent_category, m.get("parent_model_fingerprint")),
+            ]
+        try:
+            return all(fp == model_fingerprint(self.model(cat)) for cat, fp in pairs)
+        except Exception:
+            return False
 
     def place_demo(self, name: str):
         from warp.interaction import PlaceDemo
@@ -334,7 +367,7 @@ class Context:
 
 
 # ------------------------------------------------------------------------------- report
-def summarise(records: list[dict], args, seconds: float) -> dict:
+def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
     placement = {}
     for task in args.tasks:
         entry: dict = {"trials": args.trials}
@@ -369,6 +402,7 @@ def summarise(records: list[dict], args, seconds: float) -> dict:
             "meshes": str(args.meshes),
             "models": str(args.models or "shipped (warp/models, procedural training shapes)"),
             "demos": str(args.demos or "shipped (warp/demos, one per task)"),
+            "demos_rebuilt_for_models": ctx.demos_rebuilt,
             "gripper": args.gripper,
             "noise": not args.no_noise,
             "conditions": list(args.conditions),
@@ -453,8 +487,6 @@ def main(argv=None) -> int:
     args = parse(argv)
     from tqdm import tqdm
 
-    from warp.physics.convex import quiet_native_stdout
-
     ctx = Context(args)
     jobs = [
         ("place", t, c, k) for t in args.tasks for c in args.conditions for k in range(args.trials)
@@ -470,7 +502,7 @@ def main(argv=None) -> int:
         bar.set_postfix_str(
             f"{a.name if kind == 'place' else a} {'ok' if rec['success'] else rec['reason'][:24]}"
         )
-    summary = summarise(records, args, time.perf_counter() - t0)
+    summary = summarise(records, args, ctx, time.perf_counter() - t0)
     print(table(summary))
     print(f"{len(jobs)} trials in {summary['seconds']:.0f} s; results: {args.json}")
     args.json.parent.mkdir(parents=True, exist_ok=True)
