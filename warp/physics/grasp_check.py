@@ -9,7 +9,8 @@ The object is the *true* mesh as a compound of V-HACD hulls, resting on the tabl
 Success: after closing, lifting, shaking and holding, the object is still touching a
 finger, is off the table and has risen at least half the lift height. A gripper that
 starts interpenetrating the object or the table by more than `max_penetration` fails
-at once (the arm could not have put it there).
+at once (the arm could not have put it there); that depth is measured against the
+exact object mesh, so V-HACD's inflated hulls do not count against a grasp.
 """
 
 from __future__ import annotations
@@ -205,7 +206,11 @@ def check_grasp(
         body, arm = _add_gripper(w, geo, T_wg, config)
         for j in (0, 1):
             c.resetJointState(body, j, q0)
-        pen = max(w.penetration(body, obj.id), w.penetration(body, table))
+        # against the exact object mesh (a static probe, removed again): the object's
+        # hulls are inflated by V-HACD's voxels, the gripper's box hulls are exact
+        probe = w.add_mesh(object_mesh, T_world_object, mass=0.0, exact=True)
+        pen = max(w.penetration(body, probe.id), w.penetration(body, table))
+        w.remove(probe.id)
         if pen > config.max_penetration:
             return GraspOutcome(False, "collision", pen, 0.0, False)
         import pybullet
