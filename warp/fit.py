@@ -401,7 +401,7 @@ def _result(model, prob, p, cfg, paper, origin, seconds) -> ShapeFit:
     T[:3, 3] = p.t[0].double().cpu().numpy() + origin
     d = cKDTree(world).query(prob.obs.cpu().numpy() + origin)[0]
     diag = float(np.linalg.norm(obj.max(0) - obj.min(0)))
-    tol = max(0.003, 0.02 * diag)
+    tol = max(0.004, 0.03 * diag)
     residual = float(np.median(d))
     inliers = float((d < tol).mean())
     confidence = float(np.clip(inliers * math.exp(-((residual / tol) ** 2)), 0.0, 1.0))

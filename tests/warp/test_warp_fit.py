@@ -1,0 +1,82 @@
+"""Fitting shape and pose to partial views of procedural mugs."""
+
+import numpy as np
+import pytest
+
+from warp.errors import WarpError
+from warp.fit import FitConfig, fit_shape
+from warp.geometry import axis_angle_error
+from warp.learn import chamfer, sample_surface
+
+
+def _errors(fit, posed, T):
+    up_err = np.degrees(axis_angle_error(fit.T_world_object[:3, :3], T[:3, :3]))
+    cd = chamfer(fit.points, sample_surface(posed, 20000, 2))
+    return up_err, cd
+
+
+@pytest.mark.slow
+def test_mug_seen_from_one_side_upright_with_camera(small_mug_model, mug_meshes, posed_view):
+    posed, T, cam, pts = posed_view(mug_meshes[4], yaw=0.7)
+    fit = fit_shape(small_mug_model, pts, FitConfig(up=(0, 0, 1), camera=cam, seed=0))
+    up_err, cd = _errors(fit, posed, T)
+    assert up_err < 10.0
+    assert cd < 0.006  # two-sided Chamfer, completed cloud vs the whole true surface
+    assert 0.0 <= fit.confidence <= 1.0 and fit.confidence > 0.3
+    assert fit.points.shape == (small_mug_model.n_points, 3) and fit.points.dtype == np.float32
+    mesh = fit.mesh()
+    assert len(mesh.vertices) == small_mug_model.n_vertices
+    # Warm start from the fit stays put and is quick to converge.
+    again = fit_shape(small_mug_model, pts, FitConfig(init=fit, camera=cam))
+    assert np.linalg.norm(again.T_world_object[:3, 3] - fit.T_world_object[:3, 3]) < 0.01
+
+
+@pytest.mark.slow
+def test_mug_without_up_vector_uses_the_camera(small_mug_model, mug_meshes, posed_view):
+    posed, T, cam, pts = posed_view(mug_meshes[4], yaw=2.0, seed=1)
+    fit = fit_shape(small_mug_model, pts, FitConfig(camera=cam, seed=0))
+    up_err, cd = _errors(fit, posed, T)
+    assert up_err < 10.0 and cd < 0.008
+
+
+@pytest.mark.slow
+def test_paper_preset_upright(small_mug_model, mug_meshes, posed_view):
+    posed, T, cam, pts = posed_view(mug_meshes[4], yaw=0.7)
+    fit = fit_shape(small_mug_model, pts, FitConfig(preset="paper", upright=True))
+    up_err, cd = _errors(fit, posed, T)
+    assert up_err < 1e-3  # 12 yaws about +z, no tilt
+    assert cd < 0.01
+
+
+@pytest.mark.slow
+def test_same_seed_same_fit_and_fixed_scale(small_mug_model, mug_meshes, posed_view):
+    _, _, cam, pts = posed_view(mug_meshes[4])
+    cfg = FitConfig(up=(0, 0, 1), fixed_scale=(1.0, 1.0, 1.0), seed=3)
+    a, b = fit_shape(small_mug_model, pts, cfg), fit_shape(small_mug_model, pts, cfg)
+    assert np.array_equal(a.points, b.points) and a.cost == b.cost
+    assert np.allclose(a.scale, 1.0)
+    # Pose and points agree: points = T @ (scale * warped canonical).
+    p = a.points_object @ a.T_world_object[:3, :3].T + a.T_world_object[:3, 3]
+    assert np.allclose(p, a.points, atol=1e-5)
+
+
+@pytest.mark.parametrize(
+    "points,match",
+    [
+        (np.zeros((0, 3)), "empty"),
+        (np.zeros((20, 2)), r"\(N,3\)"),
+        (np.full((20, 3), np.nan), "NaN"),
+        (np.zeros((5, 3)), "only 5"),
+    ],
+)
+def test_bad_clouds(small_mug_model, points, match):
+    with pytest.raises(WarpError, match=match):
+        fit_shape(small_mug_model, points)
+
+
+def test_bad_options(small_mug_model):
+    pts = np.random.default_rng(0).normal(size=(100, 3)) * 0.03
+    with pytest.raises(WarpError, match="preset"):
+        fit_shape(small_mug_model, pts, FitConfig(preset="fast"))
+    with pytest.raises(WarpError, match="up"):
+        fit_shape(small_mug_model, pts, FitConfig(up=(0, 0, 0)))
