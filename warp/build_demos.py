@@ -31,9 +31,11 @@ from warp.kabsch import transform_points
 
 
 def model_fingerprint(model: Any) -> str:
-    """First 16 hex digits of the SHA-256 of the model's canonical points."""
-    pts = np.ascontiguousarray(np.asarray(model.canonical_points, dtype=np.float32))
-    return hashlib.sha256(pts.tobytes()).hexdigest()[:16]
+    """First 16 hex digits of the SHA-256 of the model's canonical points and PCA."""
+    h = hashlib.sha256()
+    for a in (model.canonical_points, model.pca_mean, model.pca_components):
+        h.update(np.ascontiguousarray(np.asarray(a, dtype=np.float32)).tobytes())
+    return h.hexdigest()[:16]
 
 
 def _ray_hits(mesh: Any, origin: np.ndarray, direction: np.ndarray) -> np.ndarray:
@@ -103,18 +105,26 @@ class GraspSpec:
 def rim_pose(
     fit: Any, gripper: Any, opening: float, azimuth: float = np.pi, depth: float = 0.018
 ) -> np.ndarray:
-    """Top-down on the wall at `azimuth` (radians about z; the mug handle is at 0), the
-    fingertips `depth` below the rim."""
+    """From above onto the wall at `azimuth` (radians about z; the mug handle is at 0),
+    fingertips `depth` below the rim, the approach following the wall's slope (straight
+    down on a vertical wall, tilted outwards on a flared bowl)."""
     mesh = fit.mesh("object")
     top = float(mesh.vertices[:, 2].max())
     radial = np.array([np.cos(azimuth), np.sin(azimuth), 0.0])
-    hits = _ray_hits(mesh, np.array([0.0, 0.0, top - 0.01]), radial)
-    if hits.size < 2:
-        raise WarpError(f"build_demos: no wall found on the {fit.category} at the rim")
-    mid = 0.5 * (hits[0] + hits[1])
+    mids = []
+    for dz in (0.008, depth):
+        hits = _ray_hits(mesh, np.array([0.0, 0.0, top - dz]), radial)
+        if hits.size < 2:
+            raise WarpError(f"build_demos: no wall found on the {fit.category} near the rim")
+        mids.append(0.5 * (hits[0] + hits[1]) * radial + np.array([0.0, 0.0, top - dz]))
+    down = mids[1] - mids[0]  # along the wall, downwards
+    down /= np.linalg.norm(down)
+    if down[2] > -0.5:  # flatter than 60 degrees from vertical: not a wall to pinch
+        down = np.array([0.0, 0.0, -1.0])
     _, zmax = _pad_extent(gripper, opening)
-    tool = mid * radial + np.array([0.0, 0.0, top - depth + zmax])
-    return _back_off(fit, gripper, _frame([0, 0, -1], radial, tool), opening)
+    tool = mids[1] - zmax * down  # the fingertips (pad z max) at the lower wall point
+    closing = np.cross(np.cross(down, radial), down)  # radial, square to the approach
+    return _back_off(fit, gripper, _frame(down, closing, tool), opening)
 
 
 def handle_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
