@@ -24,7 +24,6 @@ from pipeline.clouds import (
     CloudConfig,
     clean_object_cloud,
     dbscan_labels,
-    statistical_outliers,
     transform_points,
     voxel_downsample,
 )
@@ -53,8 +52,8 @@ class ClusterParams:
     eps: float = 0.01
     min_points: int = 10
     assign_radius: float = 0.015  # pixels join the nearest cluster point within this
-    edge_abs: float = 0.01  # depth jump (m) that makes a pixel an edge ...
-    edge_rel: float = 0.01  # ... plus this fraction of its depth
+    hole_gap_px: int = 6  # clusters meeting across depth holes this wide (pixels) ...
+    hole_gap_m: float = 0.03  # ... and this close in 3-D are one object
     min_cluster_points: int = 60  # after voxels
     min_object_height: float = 0.02
     min_object_extent: float = 0.03
@@ -132,32 +131,27 @@ def find_clusters(
     pts, pix = pts[keep], pix[keep]
     if len(pts) < params.min_cluster_points:
         return []
-    # Pixels on depth edges (and the flying pixels there) bridge neighbouring objects:
-    # cluster without them; they join their nearest cluster below.
-    smooth = ~depth_edges(frame.depth, params.edge_abs, params.edge_rel).reshape(-1)[pix]
-    sparse = voxel_downsample(pts[smooth], params.voxel)
+    sparse = voxel_downsample(pts, params.voxel)
     if len(sparse) < params.min_cluster_points:
         return []
-    # Flying pixels along depth edges bridge neighbouring objects: drop them first.
-    sparse = sparse[statistical_outliers(sparse, cloud.outlier_neighbors, cloud.outlier_std)]
     labels = dbscan_labels(sparse, params.eps, params.min_points)
     counts = np.bincount(labels[labels >= 0]) if np.any(labels >= 0) else np.zeros(0, int)
     big = np.nonzero(counts >= params.min_cluster_points)[0]
     if len(big) == 0:
         return []
     # Every above-table pixel joins the cluster of its nearest voxel point (within
-    # `assign_radius`):
-    # the masks are then exactly the object's pixels, not a splat of projected points.
+    # `assign_radius`): the masks are then exactly the object's pixels, not a splat of projected points.
     dist, nearest = cKDTree(sparse).query(pts, k=1, distance_upper_bound=params.assign_radius)
     near = np.isfinite(dist)
     pixel_label = np.full(len(pts), -1, dtype=np.int64)
     pixel_label[near] = labels[nearest[near]]
     order = np.argsort(pixel_label, kind="stable")
     bounds = np.searchsorted(pixel_label[order], [big, big + 1])
+    groups = [order[bounds[0][i] : bounds[1][i]] for i in range(len(big))]
+    groups = _merge_through_holes(groups, pix, pts, frame.depth, params)
     H, W = frame.depth.shape
     out = []
-    for lab_i in range(len(big)):
-        sel = order[bounds[0][lab_i] : bounds[1][lab_i]]
+    for sel in groups:
         cp = pts[sel]
         local = transform_points(T_table_world, cp)
         height = float(np.percentile(local[:, 2], 99))
@@ -176,19 +170,51 @@ def find_clusters(
     return out
 
 
-def depth_edges(depth: np.ndarray, abs_jump: float, rel_jump: float) -> np.ndarray:
-    """HxW bool: pixels whose depth differs from a 4-neighbour by more than
-    `abs_jump + rel_jump * depth` (or that border a pixel without depth)."""
-    d = np.asarray(depth, dtype=np.float32)
-    jump = np.zeros_like(d)
-    for axis in (0, 1):
-        diff = np.abs(np.diff(d, axis=axis))
-        lo = [slice(None)] * 2
-        hi = [slice(None)] * 2
-        lo[axis], hi[axis] = slice(0, -1), slice(1, None)
-        jump[tuple(lo)] = np.maximum(jump[tuple(lo)], diff)
-        jump[tuple(hi)] = np.maximum(jump[tuple(hi)], diff)
-    return jump > abs_jump + rel_jump * d
+def _merge_through_holes(
+    groups: list[np.ndarray], pix: np.ndarray, pts: np.ndarray, depth: np.ndarray, params
+) -> list[np.ndarray]:
+    """Merge clusters whose image regions meet across pixels without depth.
+
+    Seen from above at an angle, the thin rim of a bowl, mug or box often loses its
+    depth (edge dropouts), which cuts the outside of the wall off from the inside.
+    Two clusters are one object when, in the image, they are separated only by such
+    holes (within `hole_gap_px`) and their 3-D points come within `hole_gap_m`.
+    """
+    import cv2
+
+    H, W = depth.shape
+    holes = ~(np.isfinite(depth) & (depth > 0))
+    groups = sorted(groups, key=len, reverse=True)
+    masks = []
+    for g in groups:
+        m = np.zeros(H * W, dtype=np.uint8)
+        m[pix[g]] = 1
+        masks.append(m.reshape(H, W))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * params.hole_gap_px + 1,) * 2)
+    parent = list(range(len(groups)))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for i in range(len(groups)):
+        # grow cluster i only through holes, then see whom it touches
+        grown = cv2.dilate(masks[i], kernel).astype(bool) & (holes | masks[i].astype(bool))
+        grown = cv2.dilate(grown.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
+        tree = None
+        for j in range(i):
+            if root(i) == root(j) or not np.any(grown & masks[j].astype(bool)):
+                continue
+            if tree is None:
+                tree = cKDTree(pts[groups[i]])
+            d = tree.query(pts[groups[j]], k=1, distance_upper_bound=params.hole_gap_m)[0]
+            if np.isfinite(d).any():
+                parent[root(i)] = root(j)
+    merged: dict[int, list[np.ndarray]] = {}
+    for i, g in enumerate(groups):
+        merged.setdefault(root(i), []).append(g)
+    return [np.concatenate(v) for v in merged.values()]
 
 
 def _surface_offset(surface_local: np.ndarray, xy: np.ndarray, cell: float) -> np.ndarray:
