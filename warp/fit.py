@@ -140,6 +140,13 @@ def _nn_sqdist(obs: torch.Tensor, pts: torch.Tensor) -> torch.Tensor:
 
     The argmin runs without autograd on the (B,M,K) matrix; the gradient then flows
     through the gathered nearest points only (same gradient, a fraction of the memory)."""
+    if not torch.is_grad_enabled() and pts.shape[1] * obs.shape[0] > 4_000_000:
+        # Ranking with every model point: KD-trees beat the dense matrix here.
+        from scipy.spatial import cKDTree
+
+        o = obs.detach().cpu().numpy()
+        d = [cKDTree(b.detach().cpu().numpy()).query(o)[0] for b in pts]
+        return torch.as_tensor(np.stack(d) ** 2, dtype=pts.dtype, device=pts.device)
     with torch.no_grad():
         d2 = torch.baddbmm(
             (pts * pts).sum(-1)[:, None, :],
