@@ -39,11 +39,13 @@ def peak_rss_mb() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
-def run(frames, config, name: str) -> dict:
-    """Process `frames` once (after one warm-up frame) and time every stage."""
+def run(frames, config, name: str, warm_up: bool = False) -> dict:
+    """Process `frames` once and time every stage (optionally after one warm-up frame,
+    which pays for imports and first-use set-up)."""
     from pipeline.run import process_recording
 
-    process_recording(frames[:1], config, [], quiet=True)  # warm-up: imports, model loading
+    if warm_up:
+        process_recording(frames[:1], config, [], quiet=True)
     keep = Keep()
     t0 = time.perf_counter()
     summary = process_recording(frames, config, [keep], quiet=True)
@@ -105,7 +107,9 @@ def main(argv: list[str] | None = None) -> int:
     from recordings import open_recording
 
     config = PipelineConfig(grasps=not args.no_grasps, seed=args.seed)
-    runs = [run(synthetic_frames(args.frames, args.seed), config, "synthetic 640x480, 5 objects")]
+    runs = [
+        run(synthetic_frames(args.frames, args.seed), config, "synthetic 640x480, 5 objects", True)
+    ]
     if args.real.is_dir():
         with open_recording(args.real) as rec:
             real = list(rec)

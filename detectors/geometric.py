@@ -6,7 +6,8 @@ shortlists categories, the shortlisted category models are fitted (warp's public
 and the lowest cost wins; `unknown` when even that cost is above a threshold.
 
 Options (`DetectorConfig.options`, strings): `shortlist` (models fitted per cluster,
-default 2), `unknown_cost` (default 0.012), `fit` (`"0"` labels by size/shape only),
+default 2), `unknown_cost` (the fit cost, squared metres, above which the label is
+`unknown`; default 3e-4, about 17 mm RMS), `fit` (`"0"` labels by size/shape only),
 `preset` (fit preset, default `default`).
 """
 
@@ -87,22 +88,31 @@ SIZE_PRIORS: Mapping[str, tuple[tuple[float, float], ...]] = MappingProxyType(
 
 
 def shortlist(categories: tuple[str, ...], height: float, width: float, k: int) -> list[str]:
-    """Up to `k` categories whose size priors fit best (log-space misfit, smallest first)."""
+    """Up to `k` categories whose size priors fit best.
 
-    def miss(value: float, lo: float, hi: float) -> float:
+    Misfit is the log-space distance outside each range (0 inside); ties inside the
+    ranges go to the category whose range centres are nearest (log space).
+    """
+
+    def miss(value: float, lo: float, hi: float) -> tuple[float, float]:
         value = max(value, 1e-4)
-        return max(0.0, np.log(lo / value), np.log(value / hi))
+        outside = max(0.0, np.log(lo / value), np.log(value / hi))
+        return outside, abs(np.log(value / np.sqrt(lo * hi)))
 
     scored = []
     for i, cat in enumerate(categories):
         if cat not in SIZE_PRIORS:
-            scored.append((0.5, i, cat))  # no prior: neither favoured nor excluded
+            scored.append((0.5, 0.0, i, cat))  # no prior: neither favoured nor excluded
             continue
         (h0, h1), (w0, w1), (r0, r1) = SIZE_PRIORS[cat]
-        m = miss(height, h0, h1) + miss(width, w0, w1) + miss(height / max(width, 1e-4), r0, r1)
-        scored.append((m, i, cat))
+        parts = [
+            miss(height, h0, h1),
+            miss(width, w0, w1),
+            miss(height / max(width, 1e-4), r0, r1),
+        ]
+        scored.append((sum(p[0] for p in parts), sum(p[1] for p in parts), i, cat))
     scored.sort()
-    return [c for _, _, c in scored[: max(1, k)]]
+    return [c for *_, c in scored[: max(1, k)]]
 
 
 def find_clusters(
@@ -266,7 +276,7 @@ class GeometricDetector:
         opts = dict(self.config.options)
         try:
             self.shortlist_size = int(opts.get("shortlist", 2))
-            self.unknown_cost = float(opts.get("unknown_cost", 0.012))
+            self.unknown_cost = float(opts.get("unknown_cost", 3e-4))
         except ValueError as exc:
             raise DetectorError(f"geometric detector: bad option value: {exc}") from exc
         self.use_fit = opts.get("fit", "1") not in ("0", "false", "no")
