@@ -129,3 +129,34 @@ def test_too_few_points_is_a_failure_with_reason(primitive_frames):
     process_recording(primitive_frames[:1], cfg, [sink], quiet=True, stages=_stages(cfg))
     for obj in sink.results[0].objects:
         assert obj.status == "failed" and "points after cleaning" in obj.reason
+
+
+def test_two_cameras_fuse_into_one_object_cloud():
+    """A second camera on the far side adds the back of each object to its cloud."""
+    import trimesh
+
+    from recordings.synthetic import SceneObject, look_at, render_tabletop
+
+    cyl = trimesh.creation.cylinder(radius=0.04, height=0.12)
+    cyl.apply_translation((0, 0, 0.06))
+    objs = [SceneObject("can_0", "can", cyl, np.eye(4))]
+    poses = [look_at((0.5, 0.0, 0.45), (0, 0, 0.05)), look_at((-0.5, 0.05, 0.45), (0, 0, 0.05))]
+    a, b = render_tabletop(objs, width=320, height=240, noise=False, camera_poses=poses)
+    cfg = PipelineConfig(detector="masks")
+
+    def cloud(frame):
+        sink = Collect()
+        process_recording([frame], cfg, [sink], quiet=True, stages=_stages(cfg))
+        return sink.results[0].objects[0].cloud
+
+    def coverage_deg(pts):
+        pts = pts[pts[:, 2] < 0.11]  # the side, not the top cap
+        ang = np.degrees(np.arctan2(pts[:, 1], pts[:, 0]))
+        return len(np.unique(np.floor(ang / 10))) * 10
+
+    single = cloud(a)
+    fused = cloud(replace(a, views=(b,)))
+    assert coverage_deg(single) <= 220
+    assert coverage_deg(fused) >= 270
+    side = fused[fused[:, 2] < 0.11]
+    assert np.abs(np.linalg.norm(side[:, :2], axis=1) - 0.04).max() < 0.01
