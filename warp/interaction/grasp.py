@@ -243,6 +243,26 @@ class GraspDemo:
             metadata=meta,
         )
 
+    @classmethod
+    def from_mesh(
+        cls,
+        model: Any,
+        mesh: Any,
+        gripper: Any,
+        T_world_gripper: np.ndarray,
+        opening: float | None = None,
+        *,
+        name: str = "grasp",
+        seed: int = 0,
+        config: GraspDemoConfig = GraspDemoConfig(),
+    ) -> GraspDemo:
+        """Record a demo on an object given as a mesh (trimesh or file) in the world frame:
+        the category `model` is fitted to its surface samples first (upright, Z up)."""
+        from warp.interaction.fits import fit_object, object_points
+
+        fit = fit_object(model, object_points(mesh, seed=seed), seed=seed)
+        return cls.from_fit(fit, gripper, T_world_gripper, opening, name=name, config=config)
+
     # -- transfer ------------------------------------------------------------------------
     def transfer(
         self,
