@@ -87,7 +87,7 @@ def test_learning_on_shapenet_mugs(shared_data):
     for m in meshes:  # ~10 cm mugs, Z up, on the ground
         assert 0.05 < m.extents[2] < 0.15 and abs(m.bounds[0, 2]) < 1e-9
     model = learn_category(meshes, category="mug", names=[str(f) for f in files], progress=False)
-    assert model.n_components == len(files) - 1
+    assert model.n_components == len(files) - 2  # 4 warps, centred: rank 3
     assert model.metadata["training"][0]["sha256_16"]
     # The mean warp moves the canonical towards the others.
     ci = model.metadata["canonical_index"]
