@@ -353,7 +353,7 @@ def _fit_paper(prob, R0, cfg, upright, gen) -> _Params:
         c = _full_cost(prob, p, cfg, True)
         j = int(torch.argmin(c))
         if float(c[j]) < best_cost:
-            best_cost, best = float(c[j]), p.select(torch.tensor([j]))
+            best_cost, best = float(c[j]), p.select(torch.tensor([j], device=prob.dev))
     return best
 
 
