@@ -71,3 +71,33 @@ def test_placement_check_is_deterministic(place_config):
     b = check_placement(bottle, T, box, np.eye(4), place_config)
     assert a.reason == b.reason and a.drop == b.drop
     assert np.array_equal(a.T_world_child_final, b.T_world_child_final)
+
+
+def test_container_with_the_table_as_floor_holds_its_bottle(place_config):
+    """Four walls and a zero-thickness floor on the table top (like the R-NDF STL boxes):
+    a bottle standing inside touches the table within the container's footprint."""
+    import trimesh
+
+    walls = []
+    for size, centre in (
+        ((0.16, 0.006, 0.08), (0.0, 0.06, 0.04)),
+        ((0.16, 0.006, 0.08), (0.0, -0.06, 0.04)),
+        ((0.006, 0.12, 0.08), (0.08, 0.0, 0.04)),
+        ((0.006, 0.12, 0.08), (-0.08, 0.0, 0.04)),
+    ):
+        w = trimesh.creation.box(size)
+        w.apply_translation(centre)
+        walls.append(w)
+    floor = trimesh.Trimesh(
+        vertices=[[-0.08, -0.06, 0], [0.08, -0.06, 0], [0.08, 0.06, 0], [-0.08, 0.06, 0]],
+        faces=[[0, 1, 2], [0, 2, 3]],
+    )
+    container = trimesh.util.concatenate([*walls, floor])
+    bottle = build(BottleParams())
+    T = np.eye(4)
+    T[2, 3] = 0.001
+    out = check_placement(bottle, T, container, np.eye(4), place_config)
+    assert out.success, out
+    T[0, 3] = 0.2  # outside the walls: on the table
+    out = check_placement(bottle, T, container, np.eye(4), place_config)
+    assert not out.success and out.reason == "fell to table"

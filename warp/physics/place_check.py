@@ -71,6 +71,21 @@ def _table_penetration(mesh: trimesh.Trimesh, T_world: np.ndarray) -> float:
     return max(0.0, -float(z.min()))
 
 
+def _outside_footprint(xy: np.ndarray, mesh: trimesh.Trimesh, T_world: np.ndarray) -> bool:
+    """Whether any of the table points `xy` lies outside the parent's footprint (the 2D
+    convex hull of its world vertices)."""
+    if len(xy) == 0:
+        return False
+    from scipy.spatial import Delaunay, QhullError
+
+    v = np.asarray(mesh.vertices) @ np.asarray(T_world)[:3, :3].T + np.asarray(T_world)[:3, 3]
+    try:
+        inside = Delaunay(v[:, :2]).find_simplex(xy) >= 0
+    except QhullError:  # a degenerate (flat) footprint holds nothing
+        return True
+    return bool((~inside).any())
+
+
 def check_placement(
     child_mesh: trimesh.Trimesh,
     T_world_child: np.ndarray,
@@ -102,7 +117,10 @@ def check_placement(
         T_end = w.object_pose(child)
         drop = float(z0 - (T_end @ np.append(child.com, 1.0))[2])
         on_parent = w.touching(child.id, parent.id, config.contact_tolerance)
-        on_table = w.touching(child.id, table, config.contact_tolerance)
+        table_pts = w.client.getClosestPoints(child.id, table, config.contact_tolerance)
+        on_table = _outside_footprint(
+            np.asarray([p[6][:2] for p in table_pts]).reshape(-1, 2), parent_mesh, T_world_parent
+        )
     if on_table:
         reason = "fell to table"
     elif drop > config.max_drop:
