@@ -35,7 +35,7 @@ class TreeParams:
     branch_height: tuple[float, ...] = (0.75, 0.55, 0.65)
     branch_elevation: tuple[float, ...] = (0.5, 0.45, 0.4)
     branch_azimuth: tuple[float, ...] = (0.0, np.pi, np.pi / 2)
-    sections: int = 32
+    sections: int = 24
 
     def __post_init__(self) -> None:
         positive(
@@ -80,8 +80,10 @@ class TreeParams:
     @classmethod
     def sample(cls, rng: np.random.Generator) -> TreeParams:
         n = int(rng.integers(1, MAX_BRANCHES + 1))
-        # Heights are drawn from separate bands so branches do not cross each other.
-        bands = rng.permutation(MAX_BRANCHES)
+        # Heights come from separate bands so branches do not cross each other; the +x
+        # branch always takes the top band so instances share their main branch (which
+        # keeps CPD correspondences, and so transferred mug-on-tree demos, consistent).
+        bands = [MAX_BRANCHES - 1, *rng.permutation(MAX_BRANCHES - 1)]
         heights = tuple(float(0.5 + 0.13 * b + rng.uniform(0.0, 0.1)) for b in bands)
         spread = 2 * np.pi / n
         azimuths = tuple(
@@ -113,31 +115,40 @@ class TreeParams:
 
 
 def _capsule(a: np.ndarray, b: np.ndarray, radius: float, sections: int) -> trimesh.Trimesh:
-    """A capsule of the given radius with its cap centres at a and b."""
+    """A capsule of the given radius with its cap centres at a and b.
+
+    Revolved from an evenly resampled profile (rather than trimesh's capsule, whose body
+    is one long band of slivers) so that the vertices are spread along the branch.
+    """
     axis = b - a
     length = float(np.linalg.norm(axis))
-    cap = trimesh.creation.capsule(height=length, radius=radius, count=[sections, sections // 2])
-    # trimesh 5's capsule is centred on the origin along z (whatever its docstring says);
-    # align +z to the axis and move the centre to the segment midpoint.
-    cap.apply_translation(-cap.bounds.mean(axis=0))
+    t = np.linspace(-np.pi / 2, np.pi / 2, 9)
+    low = np.column_stack([radius * np.cos(t[:5]), radius * np.sin(t[:5])])
+    high = np.column_stack([radius * np.cos(t[4:]), length + radius * np.sin(t[4:])])
+    profile = np.vstack([low, high])
+    profile[[0, -1], 0] = 0.0
+    cap = geo.revolve_profile(profile, sections, max_step=0.008)
     T = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis / length)
-    T[:3, 3] = (a + b) / 2.0
+    T[:3, 3] = a
     cap.apply_transform(T)
     return cap
 
 
 def build_tree(p: TreeParams) -> trimesh.Trimesh:
-    """Watertight mug tree: base, post and branches unioned with manifold3d."""
-    base = trimesh.creation.cylinder(
-        radius=p.base_radius, height=p.base_height, sections=p.sections * 2
+    """Watertight mug tree: revolved base + post and capsule branches (manifold3d union)."""
+    r, h = p.post_radius, p.height
+    stand = np.array(
+        [
+            [0.0, 0.0],
+            [p.base_radius, 0.0],
+            [p.base_radius, p.base_height],
+            [r, p.base_height],
+            [r, h - 0.3 * r],
+            [0.7 * r, h],
+            [0.0, h],
+        ]
     )
-    base.apply_translation([0.0, 0.0, p.base_height / 2.0])
-    post_h = p.height - p.base_height / 2.0
-    post = trimesh.creation.cylinder(radius=p.post_radius, height=post_h, sections=p.sections)
-    post.apply_translation([0.0, 0.0, p.base_height / 2.0 + post_h / 2.0])
-    parts = [base, post]
+    parts = [geo.revolve_profile(stand, p.sections, max_step=0.008)]
     for a, b in p.branch_segments():
-        parts.append(_capsule(a, b, p.branch_radius, p.sections))
-    mesh = geo.union(parts)
-    v, f = trimesh.remesh.subdivide_to_size(mesh.vertices, mesh.faces, max_edge=0.03)
-    return geo.finish(trimesh.Trimesh(vertices=v, faces=f))
+        parts.append(_capsule(a, b, p.branch_radius, max(12, p.sections // 2)))
+    return geo.finish(geo.union(parts))
