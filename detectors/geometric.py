@@ -7,7 +7,7 @@ and the lowest cost wins; `unknown` when even that cost is above a threshold.
 
 Options (`DetectorConfig.options`, strings): `shortlist` (models fitted per cluster,
 default 2), `unknown_cost` (the fit cost, squared metres, above which the label is
-`unknown`; default 3e-4, about 17 mm RMS), `fit` (`"0"` labels by size/shape only),
+`unknown`; default 1e-3, about 3 cm RMS), `fit` (`"0"` labels by size/shape only),
 `preset` (fit preset, default `default`).
 """
 
@@ -276,7 +276,7 @@ class GeometricDetector:
         opts = dict(self.config.options)
         try:
             self.shortlist_size = int(opts.get("shortlist", 2))
-            self.unknown_cost = float(opts.get("unknown_cost", 3e-4))
+            self.unknown_cost = float(opts.get("unknown_cost", 1e-3))
         except ValueError as exc:
             raise DetectorError(f"geometric detector: bad option value: {exc}") from exc
         self.use_fit = opts.get("fit", "1") not in ("0", "false", "no")

@@ -42,7 +42,7 @@ class PipelineConfig:
     prompts: tuple[str, ...] = ()
     device: str = "cpu"
     seed: int = 0
-    reject_below: float = 0.3
+    reject_below: float = 0.1
     fit_preset: str = "default"
     grasps: bool = True
     grasp_demos_dir: Path | None = None

@@ -84,7 +84,7 @@ def process(
     depth_topic: str | None = typer.Option(None, help="Depth image topic (default: auto)."),
     info_topic: str | None = typer.Option(None, help="CameraInfo topic (default: auto)."),
     reject_below: float = typer.Option(
-        0.3, min=0.0, max=1.0, help="Fits with a confidence below this are marked rejected."
+        0.1, min=0.0, max=1.0, help="Fits with a confidence below this are marked rejected."
     ),
     grasp_demos: Path | None = typer.Option(
         None, help="Folder of grasp demos (default: the shipped ones)."

@@ -46,7 +46,7 @@ class FitStage:
     preset: str = "default"
     device: str = "cpu"
     seed: int = 0
-    reject_below: float = 0.3
+    reject_below: float = 0.1
     snap_to_table: float = 0.03
     models: dict = field(default_factory=dict)  # category -> CategoryModel (run cache)
     name: str = "fit"
