@@ -132,8 +132,16 @@ def main() -> None:
     )
     ap.add_argument("--learn-meshes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--threads",
+        type=int,
+        default=None,
+        help="torch CPU threads for both presets (default: torch's)",
+    )
     ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "warp.json")
     args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
     if not args.meshes.is_dir():
         raise SystemExit(f"meshes folder not found: {args.meshes} (pass --meshes)")
     load_start = os.getloadavg()
