@@ -48,7 +48,7 @@ class PipelineConfig:
     grasp_demos_dir: Path | None = None
     place_demos_dir: Path | None = None
     export_meshes_dir: Path | None = None
-    snap_to_table: float = 0.03
+    snap_to_table: float = 0.05
     fuse_views: bool = True
     cloud: CloudConfig = field(default_factory=CloudConfig)
     table: TableConfig = field(default_factory=TableConfig)

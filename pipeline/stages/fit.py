@@ -47,7 +47,7 @@ class FitStage:
     device: str = "cpu"
     seed: int = 0
     reject_below: float = 0.1
-    snap_to_table: float = 0.03
+    snap_to_table: float = 0.05
     models: dict = field(default_factory=dict)  # category -> CategoryModel (run cache)
     name: str = "fit"
 
