@@ -60,7 +60,7 @@ def test_mug_on_tree_transfers_through_the_new_handle(shapes, demo_setup) -> Non
     assert demo.knn.shape[1] == 10 and 3 <= demo.knn.shape[0] <= 100
     assert demo.self_error < 1e-3
     # the demo reproduces itself
-    same = demo.transfer(child, parent)
+    same = demo.transfer(child, parent, resolve=False, lift=0.0)
     np.testing.assert_allclose(same.T_world_child, child.T_world_object, atol=2e-3)
 
     # a larger, differently shaped mug (standing somewhere else) and a different tree
@@ -117,3 +117,25 @@ def test_refuses_far_apart_objects_and_wrong_models(shapes, demo_setup) -> None:
     fewer = shapes.make_fit("mug", child.points_object[:-5], child.faces[:10], np.eye(4))
     with pytest.raises(WarpError, match="another model"):
         demo.transfer(fewer, parent)
+
+
+def test_resolve_penetration_pushes_the_child_out(shapes) -> None:
+    import trimesh
+
+    from warp.interaction import resolve_penetration
+
+    box = trimesh.creation.box((0.2, 0.2, 0.1)).subdivide().subdivide()
+    box.apply_translation((0, 0, 0.05))
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=0.03)
+    parent = shapes.make_fit("box", box.vertices.astype(np.float32), box.faces, np.eye(4))
+    child = shapes.make_fit("ball", ball.vertices.astype(np.float32), ball.faces, np.eye(4))
+    T = np.eye(4)
+    T[:3, 3] = (0.01, -0.02, 0.115)  # 15 mm into the box top
+    out = resolve_penetration(T, child, parent)
+    np.testing.assert_allclose(out[:3, :3], np.eye(3))
+    lowest = (child.points_object[:, 2] + out[2, 3]).min()
+    assert 0.099 <= lowest <= 0.104, lowest
+    np.testing.assert_allclose(out[:2, 3], T[:2, 3], atol=2e-3)
+    # already clear: unchanged
+    T[2, 3] = 0.2
+    np.testing.assert_array_equal(resolve_penetration(T, child, parent), T)

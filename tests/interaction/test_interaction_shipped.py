@@ -73,7 +73,7 @@ def test_shipped_placements_reproduce_themselves(models) -> None:
     for demo in place_demos():
         child = canonical_fit(models[demo.child_category])
         parent = canonical_fit(models[demo.parent_category])
-        p = demo.transfer(child, parent)
+        p = demo.transfer(child, parent, resolve=False, lift=0.0)
         np.testing.assert_allclose(p.T_parent_child[:3, 3], demo.T_parent_child[:3, 3], atol=3e-3)
         assert isinstance(demo, PlaceDemo) and demo.self_error < 3e-3
 

@@ -25,6 +25,7 @@ from warp.interaction.place import (
     PlaceDemo,
     PlaceDemoConfig,
     best_place_demos,
+    resolve_penetration,
     select_place_demo,
 )
 
@@ -46,6 +47,7 @@ __all__ = [
     "load_demos",
     "place_demos",
     "rank_grasps",
+    "resolve_penetration",
     "select_place_demo",
     "shipped_demos_dir",
 ]

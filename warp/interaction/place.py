@@ -109,7 +109,7 @@ class PlaceDemo:
             metadata={"delta": config.delta, "k": k, **(metadata or {})},
         )
         probe = initial_child_fit if initial_child_fit is not None else child_fit
-        predicted = demo.transfer(probe, parent_fit).T_world_child
+        predicted = demo.transfer(probe, parent_fit, resolve=False, lift=0.0).T_world_child
         pts = np.asarray(probe.points_object, dtype=np.float64)
         err = np.linalg.norm(
             transform_points(predicted, pts) - transform_points(child_fit.T_world_object, pts),
@@ -125,11 +125,18 @@ class PlaceDemo:
         child: str = "child",
         parent: str = "parent",
         residual_scale: float = 0.01,
+        resolve: bool = True,
+        lift: float = 0.005,
     ) -> Placement:
         """Where to put the child relative to the parent (both fits in the world frame).
 
         `child` / `parent` are the object ids written into the Placement. The score is
-        exp(-rms / residual_scale) of the virtual-point alignment.
+        exp(-rms / residual_scale) of the virtual-point alignment. With `resolve` the
+        Kabsch pose is then translated out of penetration of the fitted parent mesh
+        (`resolve_penetration`; ours, not in the paper), so the child is released
+        touching rather than inside the parent, and raised by `lift` along the parent's
+        up axis (its object z): released a little above, a small fit error drops the
+        child onto the parent instead of starting it in penetration.
         """
         if child_fit.points.shape[0] != self.n_child_points:
             raise WarpError(
@@ -147,6 +154,11 @@ class PlaceDemo:
         T_world_child = kabsch(virtual, target)
         d = transform_points(T_world_child, virtual) - target
         rms = float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
+        if resolve:
+            T_world_child = resolve_penetration(T_world_child, child_fit, parent_fit)
+        if lift:
+            T_world_child = T_world_child.copy()
+            T_world_child[:3, 3] += lift * np.asarray(parent_fit.T_world_object)[:3, 2]
         return Placement(
             child=child,
             parent=parent,
@@ -200,6 +212,61 @@ class PlaceDemo:
             self_error=float(m["self_error"]),
             metadata=dict(m.get("metadata") or {}),
         )
+
+
+def resolve_penetration(
+    T_world_child: np.ndarray,
+    child_fit: ShapeFit,
+    parent_fit: ShapeFit,
+    *,
+    clearance: float = 0.001,
+    max_shift: float = 0.02,
+    iterations: int = 6,
+) -> np.ndarray:
+    """Translate the child (pose `T_world_child`, shape `child_fit`) out of the fitted
+    parent mesh: child points with a negative signed distance (open3d ray casting) are
+    pushed towards their closest parent surface points, by the deepest penetration plus
+    `clearance`, a few times. At most `max_shift` in all; the pose is only changed when
+    the deepest penetration gets smaller. Rotation is never changed."""
+    import open3d as o3d
+
+    mesh = parent_fit.mesh("world")
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
+        o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
+    )
+    pts = np.asarray(child_fit.points_object, dtype=np.float64)[::2]
+
+    def depth_and_push(T: np.ndarray) -> tuple[float, np.ndarray]:
+        p = transform_points(T, pts).astype(np.float32)
+        sd = scene.compute_signed_distance(o3d.core.Tensor(p)).numpy()
+        inside = sd < 0
+        if not inside.any():
+            return 0.0, np.zeros(3)
+        closest = scene.compute_closest_points(o3d.core.Tensor(p[inside]))["points"].numpy()
+        push = (closest - p[inside]).astype(np.float64).mean(axis=0)
+        return float(-sd[inside].min()), push
+
+    start, _ = depth_and_push(T_world_child)
+    if start == 0.0:
+        return T_world_child
+    T = np.array(T_world_child, dtype=np.float64, copy=True)
+    best, best_T = start, T.copy()
+    for _ in range(iterations):
+        depth, push = depth_and_push(T)
+        if depth < best:
+            best, best_T = depth, T.copy()
+        n = float(np.linalg.norm(push))
+        if depth == 0.0 or n < 1e-9:
+            break
+        T[:3, 3] += push / n * (depth + clearance)
+        if np.linalg.norm(T[:3, 3] - T_world_child[:3, 3]) > max_shift:
+            break
+    depth, _ = depth_and_push(T)
+    if depth < best and np.linalg.norm(T[:3, 3] - T_world_child[:3, 3]) <= max_shift:
+        best_T = T
+    return best_T
 
 
 def select_place_demo(demos: Iterable[PlaceDemo]) -> PlaceDemo:
