@@ -8,7 +8,10 @@ with the collision checks against the fitted object and the table; `with_cloud`
 also against an observed cloud of `--cloud-points` points drawn from the object's
 own surface, all near the gripper: the worst case (the pipeline voxel-downsamples
 the scene to 4 mm first). A placement transfer is
-`PlaceDemo.transfer`: re-anchoring the virtual points and Kabsch.
+`PlaceDemo.transfer(..., resolve=False)`: re-anchoring the virtual points and Kabsch;
+`with_resolve` is the default transfer, which also pushes the child out of the fitted
+parent (ray-casting occupancy test, closest points for the points inside) and
+lifts it 5 mm (ours, not the paper's).
 
 Targets: grasp <= 5 ms, placement <= 2 ms (paper: 10 ms and 3 ms).
 
@@ -107,12 +110,15 @@ def main(argv: list[str] | None = None) -> int:
         elif isinstance(demo, PlaceDemo):
             cm, pm = model(demo.child_category), model(demo.parent_category)
             pairs = [(random_fit(cm, rng), random_fit(pm, rng)) for _ in range(args.repeats)]
-            times = []
+            times, times_resolve = [], []
             for child, parent in pairs:
                 t0 = time.perf_counter()
-                demo.transfer(child, parent)
+                demo.transfer(child, parent, resolve=False, lift=0.0)  # the paper's method
                 times.append(time.perf_counter() - t0)
-            results["placement"][demo.name] = stats(times)
+                t0 = time.perf_counter()
+                demo.transfer(child, parent)  # default: + penetration resolve and lift (ours)
+                times_resolve.append(time.perf_counter() - t0)
+            results["placement"][demo.name] = {**stats(times), "with_resolve": stats(times_resolve)}
         print(f"{demo.name}: {stats(times)['median_ms']:.2f} ms median", file=sys.stderr)
 
     all_g = [v["median_ms"] for v in results["grasp"].values()]

@@ -224,10 +224,11 @@ def resolve_penetration(
     iterations: int = 6,
 ) -> np.ndarray:
     """Translate the child (pose `T_world_child`, shape `child_fit`) out of the fitted
-    parent mesh: child points with a negative signed distance (open3d ray casting) are
+    parent mesh: child points inside it (open3d ray-casting occupancy) are
     pushed towards their closest parent surface points, by the deepest penetration plus
     `clearance`, a few times. At most `max_shift` in all; the pose is only changed when
-    the deepest penetration gets smaller. Rotation is never changed."""
+    the deepest penetration gets smaller. Rotation is never changed. Needs a closed
+    parent mesh (the procedural categories' are) for the inside test."""
     import open3d as o3d
 
     mesh = parent_fit.mesh("world")
@@ -237,16 +238,22 @@ def resolve_penetration(
         o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
     )
     pts = np.asarray(child_fit.points_object, dtype=np.float64)[::2]
+    verts = np.asarray(mesh.vertices)
+    lo, hi = verts.min(axis=0) - 0.002, verts.max(axis=0) + 0.002
 
     def depth_and_push(T: np.ndarray) -> tuple[float, np.ndarray]:
-        p = transform_points(T, pts).astype(np.float32)
-        sd = scene.compute_signed_distance(o3d.core.Tensor(p)).numpy()
-        inside = sd < 0
+        p = transform_points(T, pts)
+        p = p[np.all((p >= lo) & (p <= hi), axis=1)].astype(np.float32)  # cheap cut first
+        if len(p) == 0:
+            return 0.0, np.zeros(3)
+        # occupancy (ray parity) is ~20x cheaper than signed distance: test, then measure
+        inside = scene.compute_occupancy(o3d.core.Tensor(p)).numpy() > 0.5
         if not inside.any():
             return 0.0, np.zeros(3)
-        closest = scene.compute_closest_points(o3d.core.Tensor(p[inside]))["points"].numpy()
-        push = (closest - p[inside]).astype(np.float64).mean(axis=0)
-        return float(-sd[inside].min()), push
+        q = p[inside]
+        closest = scene.compute_closest_points(o3d.core.Tensor(q))["points"].numpy()
+        push = (closest - q).astype(np.float64)
+        return float(np.linalg.norm(push, axis=1).max()), push.mean(axis=0)
 
     start, _ = depth_and_push(T_world_child)
     if start == 0.0:
