@@ -24,8 +24,10 @@ UP_AXES = ("x", "y", "z")
 
 @dataclass(frozen=True)
 class LearnConfig:
-    """Learning parameters (CPD as in the reference: alpha 0.01, beta 2, 100 eigenvectors,
-    tolerance 1e-5, at most 100 iterations, on clouds scaled to a 0.1 radius)."""
+    """Learning parameters. CPD as in the reference (alpha 0.01, beta 2, 100 eigenvectors,
+    at most 100 iterations, clouds scaled to a 0.1 radius) except the tolerance: the
+    reference's 1e-5 on sigma^2 stops elongated shapes (bottles) after ~6 iterations,
+    mid-collapse (warped Chamfer 17-20 mm vs 1.5-2.8 mm at 1e-7, measured)."""
 
     n_surface_samples: int = 10000  # even samples added to the canonical mesh vertices
     n_target_points: int = 2000  # small clouds of the other instances
@@ -33,7 +35,7 @@ class LearnConfig:
     cpd_alpha: float = 0.01
     cpd_beta: float = 2.0
     cpd_n_eig: int = 100
-    cpd_tolerance: float = 1e-5
+    cpd_tolerance: float = 1e-7
     cpd_max_iterations: int = 100
     cpd_n_control: int = 1000  # EM on this many canonical points; the field moves all
     normalize_radius: float = 0.1
