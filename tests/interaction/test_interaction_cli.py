@@ -155,7 +155,11 @@ def test_demos_from_a_recording(tmp_path, capsys) -> None:
     T2 = np.eye(4)
     T2[:3, 3] = (-0.1, -0.15, 0.0)
     objects.append(SceneObject("mug_2", "mug", canonical_fit(mug_m).mesh("object"), T2))
-    rec = write_ros2_mcap(tmp_path / "hang.mcap", render_tabletop(objects, seed=1, noise=False))
+    from recordings.synthetic import CameraConfig
+
+    camera = CameraConfig(distance=1.0, elevation_deg=30.0, azimuth_deg=-90.0, target=(0, 0, 0.15))
+    frames = render_tabletop(objects, seed=1, noise=False, camera=camera)
+    rec = write_ros2_mcap(tmp_path / "hang.mcap", frames)  # the whole tree in view
 
     out = tmp_path / "hang.npz"
     rc = main(["demo", "place", "--child", "mug", "--parent", "tree", "--from", str(rec),
