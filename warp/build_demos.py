@@ -7,7 +7,8 @@ typed in by hand, so a rebuilt model gets matching demos with one command.
 
 Grasps (Panda hand): mug by rim and by handle, cup by rim, bowl by rim, bottle by
 body, box by a wall. Placements: mug on tree (handle on a branch), bowl on mug,
-bottle in box. Run it again after `make models`: demos index the model's canonical
+bottle in box, each scored by how well it predicts itself from a partial-view fit of
+the child standing elsewhere (`initial_fit`). Run it again after `make models`: demos index the model's canonical
 points, and `tests/interaction` checks that every shipped demo matches its model.
 """
 
@@ -247,6 +248,25 @@ def bottle_in_box(bottle_model: Any, box_model: Any) -> tuple[Any, Any]:
     return canonical_fit(bottle_model, T), box
 
 
+def initial_fit(model: Any, seed: int = 0) -> Any:
+    """The child in an initial state: its canonical shape standing elsewhere on the table,
+    seen from one side (`warp.fit_views` renderer, 1 mm noise) and fitted. Scores the
+    placement demo (`PlaceDemo.self_error`, paper Appendix A.6)."""
+    from scipy.spatial.transform import Rotation
+
+    from warp.fit_views import render_partial_cloud
+    from warp.interaction.fits import fit_object
+
+    mesh = canonical_fit(model).mesh("object")
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", 0.7).as_matrix()
+    T[:3, 3] = (0.3, 0.0, 0.0)
+    mesh.apply_transform(T)
+    centre = T[:3, 3] + np.array([0.0, 0.0, 0.5 * float(mesh.vertices[:, 2].max())])
+    cloud = render_partial_cloud(mesh, centre + np.array([0.35, -0.35, 0.35]), centre, seed=seed)
+    return fit_object(model, cloud, seed=seed)
+
+
 PLACEMENTS = (
     ("mug_on_tree", "mug", "tree", mug_on_tree),
     ("bowl_on_mug", "bowl", "mug", bowl_on_mug),
@@ -310,6 +330,7 @@ def build(
         demo = PlaceDemo.from_fits(
             child,
             parent,
+            initial_child_fit=initial_fit(cm),
             name=name,
             metadata={
                 "child_model_fingerprint": model_fingerprint(cm),

@@ -75,7 +75,7 @@ def test_shipped_placements_reproduce_themselves(models) -> None:
         parent = canonical_fit(models[demo.parent_category])
         p = demo.transfer(child, parent, resolve=False, lift=0.0)
         np.testing.assert_allclose(p.T_parent_child[:3, 3], demo.T_parent_child[:3, 3], atol=3e-3)
-        assert isinstance(demo, PlaceDemo) and demo.self_error < 3e-3
+        assert isinstance(demo, PlaceDemo) and demo.self_error < 0.01  # from a partial view
 
 
 @pytest.mark.slow

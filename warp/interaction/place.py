@@ -69,7 +69,8 @@ class PlaceDemo:
 
         `initial_child_fit`: the child as fitted in its initial state (before it was
         moved). When given, the demo's `self_error` is how far the placement it
-        predicts from that fit lands from the demonstrated one (Appendix A.6: the
+        predicts from that fit lands from the demonstrated one (mean two-sided
+        nearest-point distance between the two child surfaces; Appendix A.6: the
         most informative of several demos is the one that predicts itself best);
         otherwise it is measured on the release fit itself.
         """
@@ -110,12 +111,12 @@ class PlaceDemo:
         )
         probe = initial_child_fit if initial_child_fit is not None else child_fit
         predicted = demo.transfer(probe, parent_fit, resolve=False, lift=0.0).T_world_child
-        pts = np.asarray(probe.points_object, dtype=np.float64)
-        err = np.linalg.norm(
-            transform_points(predicted, pts) - transform_points(child_fit.T_world_object, pts),
-            axis=1,
-        )
-        return _replace_self_error(demo, float(err.mean()))
+        # two-sided mean nearest-point distance between the predicted and the demonstrated
+        # child surfaces: blind to the symmetric objects' free spin about their axis
+        a = transform_points(predicted, np.asarray(probe.points_object, dtype=np.float64)[::4])
+        b = np.asarray(child_fit.points, dtype=np.float64)[::4]
+        err = 0.5 * (cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
+        return _replace_self_error(demo, float(err))
 
     def transfer(
         self,
