@@ -363,7 +363,7 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     if cfg.init is not None:
         schedule = [(40, 1000, 1000, 1)]
     elif upright:
-        schedule = [(20, 200, 200, 4), (25, 500, 500, 1), (40, 1000, 1000, 1)]
+        schedule = [(20, 200, 200, 4), (25, 500, 500, 1), (80, 1000, 1500, 1)]
     else:
         schedule = [(20, 150, 150, 16), (20, 300, 300, 4), (25, 500, 500, 1), (40, 1000, 1000, 1)]
     lrs = [2e-2, 1e-2, 5e-3, 3e-3] if cfg.init is None else [5e-3]
