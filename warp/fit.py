@@ -411,7 +411,10 @@ def _result(model, prob, p, cfg, paper, origin, seconds) -> ShapeFit:
     tol = max(0.004, 0.03 * diag)
     residual = float(np.median(d))
     inliers = float((d < tol).mean())
-    confidence = float(np.clip(inliers * math.exp(-((residual / tol) ** 2)), 0.0, 1.0))
+    # Shapes far from the category's sizes (a mug squashed flat to explain a plate) are
+    # implausible however well they match: scale factors away from 1 cut the confidence.
+    plausible = math.exp(-float(np.sum(np.log(np.maximum(s, 1e-6)) ** 2)) / (2 * 0.35**2))
+    confidence = float(np.clip(inliers * math.exp(-((residual / tol) ** 2)) * plausible, 0.0, 1.0))
     return ShapeFit(
         category=model.category,
         latent=p.v[0].cpu().numpy().astype(np.float32),
