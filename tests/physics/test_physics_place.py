@@ -61,6 +61,7 @@ def test_bottle_in_container_stays_and_beside_it_falls(place_config):
     assert not miss.success and miss.reason == "fell to table"
 
 
+@pytest.mark.slow
 def test_placement_check_is_deterministic(place_config):
     """A small bottle dropped a few mm onto the box floor; the same inputs replay exactly."""
     box = build(BoxParams(length=0.1, width=0.08, height=0.05))
