@@ -14,7 +14,7 @@ default 2), `unknown_cost` (the fit cost, squared metres, above which the label 
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from types import MappingProxyType
 
 import numpy as np
@@ -330,15 +330,20 @@ class GeometricDetector:
             device=self.config.device,
             seed=seed,
         )
+        # With several candidates, compare coarse fits and polish only the winner
+        # (warm start): the fine stage is most of a fit's time.
+        coarse = replace(cfg, polish=len(cats) == 1)
         fits = []
         for c in cats:
             try:
-                fits.append(fit_shape(self._model(c), pts, cfg))
+                fits.append(fit_shape(self._model(c), pts, coarse))
             except Exception:  # the fit stage refits and records the reason
                 continue
         if not fits:
             return cats[0], 0.0, None
         best = min(fits, key=lambda f: f.cost)
+        if not coarse.polish:
+            best = fit_shape(self._model(best.category), pts, replace(cfg, init=best))
         if not np.isfinite(best.cost) or best.cost > self.unknown_cost:
             return "unknown", float(best.confidence), None
         return best.category, float(best.confidence), best

@@ -58,6 +58,10 @@ class FitConfig:
     visibility_weight: float = 1.0
     latent_prior: float = 1e-6  # default preset: m^2 per unit of (v / sigma)^2
     max_points: int = 3000  # observed points kept (seeded subsample) in the default preset
+    # Default preset: False stops before the final fine stage. For comparing several
+    # models on one cloud (labelling): rank the coarse fits by cost, then warm-start
+    # (`init=`) only the winner, instead of polishing every candidate.
+    polish: bool = True
 
 
 @dataclass
@@ -367,6 +371,8 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     else:
         schedule = [(20, 150, 150, 16), (20, 300, 300, 4), (25, 500, 500, 1), (40, 1000, 1000, 1)]
     lrs = [2e-2, 1e-2, 5e-3, 3e-3] if cfg.init is None else [5e-3]
+    if not cfg.polish and cfg.init is None:
+        schedule = schedule[:-1]
     for (steps, n_model, n_obs, keep), lr in zip(schedule, lrs, strict=False):
         last = keep == 1
         _run_adam(
@@ -412,8 +418,9 @@ def _result(model, prob, p, cfg, paper, origin, seconds) -> ShapeFit:
     residual = float(np.median(d))
     inliers = float((d < tol).mean())
     # Shapes far from the category's sizes (a mug squashed flat to explain a plate) are
-    # implausible however well they match: scale factors away from 1 cut the confidence.
-    plausible = math.exp(-float(np.sum(np.log(np.maximum(s, 1e-6)) ** 2)) / (2 * 0.35**2))
+    # implausible however well they match: scale factors far from 1 (beyond ~2x, which real
+    # objects of one category do span) cut the confidence.
+    plausible = math.exp(-float(np.sum(np.log(np.maximum(s, 1e-6)) ** 2)) / (2 * 0.7**2))
     confidence = float(np.clip(inliers * math.exp(-((residual / tol) ** 2)) * plausible, 0.0, 1.0))
     return ShapeFit(
         category=model.category,

@@ -85,3 +85,17 @@ def test_bad_options(small_mug_model):
         fit_shape(small_mug_model, pts, FitConfig(preset="fast"))
     with pytest.raises(WarpError, match="up"):
         fit_shape(small_mug_model, pts, FitConfig(up=(0, 0, 0)))
+
+
+@pytest.mark.slow
+def test_coarse_fit_then_warm_polish(small_mug_model, mug_meshes, posed_view):
+    """polish=False (labelling) stops early; warm-starting the winner polishes it."""
+    posed, T, cam, pts = posed_view(mug_meshes[4], yaw=0.7)
+    cfg = FitConfig(up=(0, 0, 1), camera=cam, seed=0)
+    coarse = fit_shape(small_mug_model, pts, FitConfig(up=(0, 0, 1), camera=cam, polish=False))
+    polished = fit_shape(small_mug_model, pts, FitConfig(up=(0, 0, 1), camera=cam, init=coarse))
+    full = fit_shape(small_mug_model, pts, cfg)
+    assert polished.cost <= coarse.cost
+    up_err, cd = _errors(polished, posed, T)
+    assert up_err < 10.0 and cd < 0.006
+    assert polished.cost < 2 * full.cost
