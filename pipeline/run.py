@@ -144,15 +144,30 @@ def process_recording(
         file=sys.stderr,
     )
     frames = iter(recording)
+    batch = max([int(getattr(s, "batch_size", 1)) for s in stages] + [1])
+    queue: list = []
     try:
         while True:
-            try:
-                frame = next(frames)
-            except StopIteration:
+            if not queue and error is None:
+                # Read ahead `batch` frames for stages that work on several at once; a
+                # recording error still leaves the frames read before it to process.
+                while len(queue) < batch:
+                    try:
+                        queue.append(next(frames))
+                    except StopIteration:
+                        break
+                    except RecordingError as exc:
+                        error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                        break
+                if len(queue) > 1:
+                    for stage in stages:
+                        if hasattr(stage, "prepare"):
+                            t0 = time.perf_counter()
+                            stage.prepare(queue)
+                            stage_seconds[stage.name] += time.perf_counter() - t0
+            if not queue:
                 break
-            except RecordingError as exc:
-                error = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-                break
+            frame = queue.pop(0)
             t_frame = time.perf_counter()
             state = FrameState(frame=frame)
             timings: dict[str, float] = {}

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import inspect
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING
 
 from detectors.base import Detection, Detector, DetectorConfig
@@ -22,13 +22,35 @@ def object_id(det: Detection, k: int) -> str:
 
 @dataclass(frozen=True)
 class DetectStage:
-    """Runs a `Detector`; detectors whose `detect` takes `table=` get the scene's plane."""
+    """Runs a `Detector`; detectors whose `detect` takes `table=` get the scene's plane.
+
+    A detector with `detect_batch` and a `batch_size` > 1 (the open-vocabulary models)
+    is run on `batch_size` frames at once: the run loop reads that many frames ahead and
+    calls `prepare(frames)`; `run` then takes each frame's detections from the batch.
+    """
 
     detector: Detector
     name: str = "detect"
+    _pending: list = field(default_factory=list, compare=False, repr=False)
+
+    @property
+    def batch_size(self) -> int:
+        """Frames the run loop should hand to `prepare` at once (1 = no batching)."""
+        if not hasattr(self.detector, "detect_batch") or _takes_table(self.detector):
+            return 1
+        return max(1, int(getattr(self.detector, "batch_size", 1)))
+
+    def prepare(self, frames: list) -> None:
+        """Detect on a batch of frames ahead of their `run` calls."""
+        self._pending.clear()
+        if self.batch_size > 1 and len(frames) > 1:
+            batch = self.detector.detect_batch(list(frames))
+            self._pending.extend(zip(frames, batch, strict=True))
 
     def run(self, state: FrameState) -> FrameState:
-        if _takes_table(self.detector):
+        if self._pending and self._pending[0][0] is state.frame:
+            dets = list(self._pending.pop(0)[1])
+        elif _takes_table(self.detector):
             dets = self.detector.detect(state.frame, table=state.table)
         else:
             dets = self.detector.detect(state.frame)

@@ -160,3 +160,51 @@ def test_two_cameras_fuse_into_one_object_cloud():
     assert coverage_deg(fused) >= 270
     side = fused[fused[:, 2] < 0.11]
     assert np.abs(np.linalg.norm(side[:, :2], axis=1) - 0.04).max() < 0.01
+
+
+def _batched_masks(batch_size):
+    from detectors.masks import MaskDetector
+
+    class BatchedMasks(MaskDetector):
+        """Ground-truth masks with a `detect_batch` that remembers its batch sizes."""
+
+        def __init__(self):
+            super().__init__()
+            self.batch_size = batch_size
+            self.batches = []
+
+        def detect_batch(self, frames):
+            self.batches.append(len(frames))
+            return [self.detect(f) for f in frames]
+
+    return BatchedMasks()
+
+
+def test_batched_detector_gets_frames_in_batches(primitive_frames):
+    cfg = PipelineConfig(detector="masks")
+    frames = [primitive_frames[0], primitive_frames[1], primitive_frames[0]]
+    det = _batched_masks(2)
+    stages = [SceneStage(cfg.table, cfg.seed), DetectStage(det)]
+    batched, single = Collect(), Collect()
+    summary = process_recording(frames, cfg, [batched], quiet=True, stages=stages)
+    process_recording(frames, cfg, [single], quiet=True, stages=_stages(cfg)[:2])
+    assert det.batches == [2]  # the last frame alone goes through detect()
+    assert summary.frames == 3
+    for a, b in zip(batched.results, single.results, strict=True):
+        assert [o.id for o in a.objects] == [o.id for o in b.objects]
+        assert all(
+            np.array_equal(x.mask, y.mask) for x, y in zip(a.objects, b.objects, strict=True)
+        )
+
+
+def test_batched_read_ahead_keeps_frames_before_truncation(primitive_frames):
+    def truncated():
+        yield primitive_frames[0]
+        raise RecordingError("scene.mcap: truncated after 1 frame")
+
+    cfg = PipelineConfig(detector="masks")
+    sink = Collect()
+    stages = [SceneStage(cfg.table, cfg.seed), DetectStage(_batched_masks(4))]
+    summary = process_recording(truncated(), cfg, [sink], quiet=True, stages=stages)
+    assert summary.frames == 1 and len(sink.results) == 1
+    assert summary.error == "scene.mcap: truncated after 1 frame"
