@@ -7,6 +7,8 @@ from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
+import numpy as np
+
 from recordings.assemble import CameraAssembler, Pair, build_frame
 from recordings.errors import RecordingError
 from recordings.frame import Frame
@@ -15,6 +17,8 @@ from recordings.tf import TfBuffer
 from recordings.topics import GT_MASK_TOPIC, TF, CameraTopics, camera_from_triple, discover
 
 DEFAULT_SYNC_TOLERANCE_S = 0.025
+# TF is read this far past a lookup's stamp (so that a later sample brackets it).
+TF_LOOKAHEAD_NS = 2_000_000_000
 
 
 @dataclass(frozen=True)
@@ -249,6 +253,62 @@ class Recording:
                 while o and o[0].t_ns < m.t_ns - tol:
                     o.pop(0)
             yield (m, *chosen)
+
+    # -- TF lookups ------------------------------------------------------------------
+    def lookup_transform(self, parent: str | None, child: str, t_ns: int) -> np.ndarray:
+        """`T_parent_child` (4x4) at header stamp `t_ns` from the log's TF.
+
+        `parent=None` (or the tree's root) means the world: the root of `child`'s TF
+        tree, the frame `Frame.T_world_camera` is given in. Dynamic edges are
+        interpolated (slerp) between the samples around `t_ns` and clamped beyond them,
+        as for the camera. Raises a one-line `RecordingError` naming the file when the
+        log has no TF, a frame is unknown, or the two frames are not connected.
+        Example: `rec.lookup_transform(None, "panda_tcp", frame.t_ns)`.
+        """
+        child = child.lstrip("/")
+        wanted = {child} if parent is None else {child, parent.lstrip("/")}
+        tf = self._tf_until(int(t_ns), wanted)
+        known = tf.frames()
+        for name in sorted(wanted):
+            if name not in known:
+                listed = ", ".join(sorted(known)[:12]) + (", ..." if len(known) > 12 else "")
+                raise RecordingError(f"{self.path}: no TF frame {name!r} (frames: {listed})")
+        if parent is None:
+            hit = tf.lookup_root(child, int(t_ns))
+            return np.eye(4) if hit is None else hit[1]  # `child` is itself a root
+        T = tf.lookup(parent, child, int(t_ns))
+        if T is None:
+            raise RecordingError(
+                f"{self.path}: TF frames {parent!r} and {child!r} are not connected "
+                f"(roots {tf.root_of(parent)!r} and {tf.root_of(child)!r})"
+            )
+        return T
+
+    def _tf_until(self, t_ns: int, wanted: set[str]) -> TfBuffer:
+        """The TF read up to TF_LOOKAHEAD_NS past `t_ns` (further while `wanted` is unseen)."""
+        from recordings.folders import FolderSource
+
+        kinds = {} if isinstance(self.source, FolderSource) else self.source.topics()
+        topics = {t for t, v in kinds.items() if v.kind == TF}
+        if not topics:
+            raise RecordingError(f"{self.path}: the recording has no TF (no /tf or /tf_static)")
+        tf = TfBuffer()
+        horizon = t_ns + TF_LOOKAHEAD_NS
+        messages = self.source.messages(topics)
+        try:
+            for _topic, _log_t, msg in messages:
+                if not isinstance(msg, TfMsg):
+                    continue
+                for tr in msg.transforms:
+                    tf.add(tr.parent, tr.child, tr.stamp_ns, tr.T_parent_child, msg.static)
+                late = not msg.static and any(tr.stamp_ns > horizon for tr in msg.transforms)
+                if late and wanted <= tf.frames():
+                    break
+        finally:
+            close = getattr(messages, "close", None)
+            if close is not None:
+                close()
+        return tf
 
     # -- description -----------------------------------------------------------------
     def info(self) -> RecordingInfo:

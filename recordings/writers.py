@@ -8,6 +8,7 @@ ROS 2 topics (prefix `/camera/camera`, frame `camera_color_optical_frame`):
   {prefix}/aligned_depth_to_color/image_raw/compressedDepth  "16UC1; compressedDepth png"
   {prefix}/color/camera_info                  sensor_msgs/CameraInfo
   /tf                                         tf2_msgs/TFMessage world -> camera frame
+                                              (+ the extra `transforms`; /tf_static)
   /iw/ground_truth/instance_mask, /iw/ground_truth/objects   (see recordings.ground_truth)
 Foxglove topics mirror them: /camera/color (RawImage or CompressedImage), /camera/depth,
 /camera/calibration (CameraCalibration), /tf (FrameTransforms) and the two GT topics
@@ -173,6 +174,25 @@ def _all_messages(m, frame: Frame, prefix, frame_id, opts):
     return msgs
 
 
+def _timeline(m: _Ros2Messages, frames: Iterable[Frame], prefix, frame_id, opts):
+    """(log time ns, topic, message): the frames' messages with the extra TF merged in."""
+    extra = list(opts["transforms"])
+    first = True
+    for frame in frames:
+        t = int(frame.t_ns)
+        if first and opts["static_transforms"]:
+            for parent, child, T in opts["static_transforms"]:
+                yield t, "/tf_static", m.tf(t, parent, child, T)
+        first = False
+        while extra and int(extra[0][0]) <= t:
+            s, parent, child, T = extra.pop(0)
+            yield int(s), "/tf", m.tf(int(s), parent, child, T)
+        for topic, msg in _all_messages(m, frame, prefix, frame_id, opts):
+            yield t, topic, msg
+    for s, parent, child, T in extra:
+        yield int(s), "/tf", m.tf(int(s), parent, child, T)
+
+
 def write_ros2_mcap(
     path: str | Path,
     frames: Iterable[Frame],
@@ -184,6 +204,8 @@ def write_ros2_mcap(
     frame_id: str = CAMERA_FRAME,
     world_frame: str = WORLD_FRAME,
     chunk_size: int = 1 << 20,
+    transforms: Iterable[tuple[int, str, str, np.ndarray]] = (),
+    static_transforms: Iterable[tuple[str, str, np.ndarray]] = (),
 ) -> Path:
     """Write frames as ROS 2 messages: a bare MCAP file when `path` ends in `.mcap`,
     else a rosbag2 folder (metadata.yaml + MCAP storage) written by `rosbags`.
@@ -191,8 +213,11 @@ def write_ros2_mcap(
     `compressed` uses CompressedImage (`color_format` "png" or "jpeg") and
     compressedDepth; `depth_format` is "16UC1" (mm) or "32FC1" (m; inverse-depth
     quantised when compressed); `chunk_size` is the MCAP chunk size in bytes (bare
-    files). Returns the path written. A failure midway leaves
-    the frames written so far in a readable file.
+    files). `transforms` are extra TF samples `(stamp_ns, parent, child, T_parent_child)`
+    on /tf (a robot's links, say), written in stamp order among the frames;
+    `static_transforms` `(parent, child, T_parent_child)` go on /tf_static before the
+    first frame. Returns the path written. A failure midway leaves the frames written
+    so far in a readable file.
     """
     if color_format not in ("png", "jpeg") or depth_format not in ("16UC1", "32FC1"):
         raise RecordingError(f"{path}: color_format png|jpeg and depth_format 16UC1|32FC1")
@@ -203,7 +228,11 @@ def write_ros2_mcap(
         "depth_format": depth_format,
         "world_frame": world_frame,
         "chunk_size": int(chunk_size),
+        "transforms": sorted(transforms, key=lambda x: int(x[0])),
+        "static_transforms": list(static_transforms),
     }
+    if opts["transforms"] and int(opts["transforms"][0][0]) < 0:
+        raise RecordingError(f"{path}: transform stamps must be >= 0 ns")
     m = _Ros2Messages()
     if path.suffix == ".mcap":
         return _write_bare_ros2(path, frames, m, prefix, frame_id, opts)
@@ -220,23 +249,17 @@ def _write_bare_ros2(path: Path, frames, m, prefix, frame_id, opts) -> Path:
         writer = Writer(f, chunk_size=opts["chunk_size"], compression=CompressionType.ZSTD)
         writer.start(profile="ros2", library="iw")
         try:
-            for frame in frames:
-                for topic, msg in _all_messages(m, frame, prefix, frame_id, opts):
-                    mt = msg.__msgtype__
-                    if mt not in schemas:
-                        schemas[mt] = writer.register_schema(
-                            name=mt, encoding="ros2msg", data=m.msgdef(mt).encode()
-                        )
-                    if topic not in channels:
-                        channels[topic] = writer.register_channel(
-                            topic=topic, message_encoding="cdr", schema_id=schemas[mt]
-                        )
-                    writer.add_message(
-                        channels[topic],
-                        log_time=int(frame.t_ns),
-                        publish_time=int(frame.t_ns),
-                        data=m.cdr(msg),
+            for t, topic, msg in _timeline(m, frames, prefix, frame_id, opts):
+                mt = msg.__msgtype__
+                if mt not in schemas:
+                    schemas[mt] = writer.register_schema(
+                        name=mt, encoding="ros2msg", data=m.msgdef(mt).encode()
                     )
+                if topic not in channels:
+                    channels[topic] = writer.register_channel(
+                        topic=topic, message_encoding="cdr", schema_id=schemas[mt]
+                    )
+                writer.add_message(channels[topic], log_time=t, publish_time=t, data=m.cdr(msg))
         finally:
             writer.finish()
     return path
@@ -252,11 +275,10 @@ def _write_rosbag2(path: Path, frames, m, prefix, frame_id, opts) -> Path:
         raise RecordingError(f"{path}: {exc}") from None
     conns = {}
     try:
-        for frame in frames:
-            for topic, msg in _all_messages(m, frame, prefix, frame_id, opts):
-                if topic not in conns:
-                    conns[topic] = writer.add_connection(topic, msg.__msgtype__, typestore=m.ts)
-                writer.write(conns[topic], int(frame.t_ns), m.cdr(msg))
+        for t, topic, msg in _timeline(m, frames, prefix, frame_id, opts):
+            if topic not in conns:
+                conns[topic] = writer.add_connection(topic, msg.__msgtype__, typestore=m.ts)
+            writer.write(conns[topic], t, m.cdr(msg))
     finally:
         writer.close()
     return path

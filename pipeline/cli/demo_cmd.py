@@ -54,18 +54,38 @@ def _read_pose(path: Path) -> tuple:
     return T, None if opening is None else float(opening)
 
 
-def _fits_at(recording: Path, at: float, categories: tuple[str, ...], detector: str, seed: int):
-    """The accepted fits of the first frame at or after `at` seconds: [(id, ShapeFit)]."""
-    from pipeline.run import PipelineConfig
-    from pipeline.stages import FrameState, build_stages
+def _frame_at(recording: Path, at: float):
+    """The first frame at or after `at` seconds from the recording's start."""
     from recordings import RecordingError, open_recording
 
-    config = PipelineConfig(categories=categories, detector=detector, seed=seed, grasps=False)
-    stages = [s for s in build_stages(config) if s.name != "meshes"]
     with open_recording(recording, start=at, max_frames=1) as rec:
         frame = next(iter(rec), None)
     if frame is None:
         raise RecordingError(f"{recording}: no frame at or after {at} s")
+    return frame
+
+
+def _tf_pose(recording: Path, frame, gripper_frame: str):
+    """`T_world_gripper` of TF frame `gripper_frame` at `frame`'s stamp, in its world."""
+    from recordings import open_recording
+
+    with open_recording(recording) as rec:
+        T_camera_gripper = rec.lookup_transform(frame.frame_id, gripper_frame, frame.t_ns)
+    return frame.world_from_camera() @ T_camera_gripper
+
+
+def _fits_at(recording: Path, at: float, categories: tuple[str, ...], detector: str, seed: int):
+    """The accepted fits of the first frame at or after `at` seconds: [(id, ShapeFit)]."""
+    return _fits_of(_frame_at(recording, at), categories, detector, seed)
+
+
+def _fits_of(frame, categories: tuple[str, ...], detector: str, seed: int):
+    """The accepted fits of one frame: [(id, ShapeFit)]."""
+    from pipeline.run import PipelineConfig
+    from pipeline.stages import FrameState, build_stages
+
+    config = PipelineConfig(categories=categories, detector=detector, seed=seed, grasps=False)
+    stages = [s for s in build_stages(config) if s.name != "meshes"]
     state = FrameState(frame=frame)
     for stage in stages:
         state = stage.run(state)
@@ -116,10 +136,16 @@ def _pick_pair(fits: list, child: str, parent: str, source: str):
 @demo_app.command("grasp")
 def grasp(
     category: str = typer.Option(..., help="Category model (shipped name or file)."),
-    pose: Path = typer.Option(
-        ...,
+    pose: Path | None = typer.Option(
+        None,
         help="JSON with 'pose' (4x4 T_world_gripper) or 'position' + 'quaternion' (x,y,z,w); "
         "optional 'opening' (m).",
+    ),
+    gripper_frame: str | None = typer.Option(
+        None,
+        "--gripper-frame",
+        help="Instead of --pose: the recording's TF frame of the tool point at --at "
+        "(needs --from; origin between the fingertips, approach +z, fingers along ±y).",
     ),
     out: Path = typer.Option(..., help="Demo file to write (.npz)."),
     gripper: str = typer.Option("panda", help="Gripper: 'panda' or a gripper file (URDF...)."),
@@ -146,17 +172,33 @@ def grasp(
         iw demo grasp --category mug --pose grasp.json --object mug.obj --out my.npz
 
         iw demo grasp --category mug --pose grasp.json --from scene.mcap --at 2.5 --out d.npz
+
+        iw demo grasp --category mug --from scene.mcap --at 2.5 --gripper-frame panda_tcp \\
+            --out d.npz
+
+    With --gripper-frame the pose is the TF frame NAME at the frame's stamp, in the
+    frame's world; NAME must be a tool-point frame in the gripper convention (origin
+    at the tool point, approach +z, fingers closing along ±y), e.g. a TCP frame.
     """
+    from warp.errors import WarpError
     from warp.gripper import load_gripper
     from warp.interaction import GraspDemo
     from warp.interaction.fits import canonical_fit, fit_object, object_points
     from warp.model import load_model
 
-    T, pose_opening = _read_pose(pose)
+    if (pose is None) == (gripper_frame is None):
+        raise WarpError("iw demo grasp: give exactly one of --pose POSE.json and --gripper-frame")
+    if gripper_frame is not None and from_recording is None:
+        raise WarpError("iw demo grasp: --gripper-frame needs --from RECORDING --at T")
     model = load_model(category)
-    if from_recording is not None:
+    frame = None if from_recording is None else _frame_at(from_recording, at)
+    if pose is not None:
+        T, pose_opening = _read_pose(pose)
+    else:
+        T, pose_opening = _tf_pose(from_recording, frame, gripper_frame), None
+    if frame is not None:
         fit = _pick(
-            _fits_at(from_recording, at, (model.category,), detector, seed),
+            _fits_of(frame, (model.category,), detector, seed),
             model.category,
             str(from_recording),
             near=T[:3, 3],

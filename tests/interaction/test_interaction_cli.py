@@ -177,3 +177,69 @@ def test_demos_from_a_recording(tmp_path, capsys) -> None:
     assert rc == 0, err
     g = load_demo(tmp_path / "g.npz")
     assert isinstance(g, GraspDemo) and g.n_points == mug_m.n_points
+
+
+def test_demo_grasp_from_a_tf_frame(tmp_path, mug_model, gripper, capsys) -> None:
+    """`--gripper-frame panda_tcp`: the pose read from the log's TF (interpolated between
+    two samples around the frame) gives the same demo as the equivalent `--pose` file."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+
+    from recordings import write_ros2_mcap
+    from recordings.synthetic import CameraConfig, SceneObject, render_tabletop
+
+    T_mug = np.eye(4)
+    T_mug[:3, 3] = (0.02, -0.03, 0.0)
+    objects = [SceneObject("mug_0", "mug", canonical_fit(mug_model).mesh("object"), T_mug)]
+    camera = CameraConfig(distance=0.8, elevation_deg=35.0, azimuth_deg=-90.0, target=(0, 0, 0.05))
+    frames = render_tabletop(objects, seed=2, noise=False, camera=camera, width=320, height=240)
+    frames = [replace(f, t_ns=f.t_ns + 1_000_000_000) for f in frames]  # TF samples before it
+    T = T_mug @ rim_pose(canonical_fit(mug_model), gripper, 0.04)
+    # world -> panda_link0 (static), panda_link0 -> panda_tcp sampled 50 ms either side
+    T_base = np.eye(4)
+    T_base[:3, 3] = (0.5, 0.1, 0.0)
+    T_base_tcp = np.linalg.inv(T_base) @ T
+    t, dt = frames[0].t_ns, 50_000_000
+    samples = []
+    for sign in (-1, 1):
+        wobble = np.eye(4)
+        wobble[:3, :3] = Rotation.from_euler("z", sign * 20, degrees=True).as_matrix()
+        wobble[:3, 3] = (sign * 0.03, 0.0, 0.0)
+        # the midpoint of T @ wobble(-) and T @ wobble(+) is T (geodesic for rotations)
+        M = T_base_tcp.copy()
+        M[:3, :3] = T_base_tcp[:3, :3] @ wobble[:3, :3]
+        M[:3, 3] = T_base_tcp[:3, 3] + wobble[:3, 3]
+        samples.append((t + sign * dt, "panda_link0", "panda_tcp", M))
+    rec = write_ros2_mcap(
+        tmp_path / "robot.mcap",
+        frames,
+        transforms=samples,
+        static_transforms=[("world", "panda_link0", T_base)],
+    )
+    base = ["demo", "grasp", "--category", "mug", "--from", str(rec), "--at", "0",
+            "--detector", "masks", "--opening", "0.04"]  # fmt: skip
+    rc = main([*base, "--gripper-frame", "panda_tcp", "--out", str(tmp_path / "tf.npz")])
+    assert rc == 0, capsys.readouterr().err
+    rc = main([*base, "--pose", str(_pose_file(tmp_path, T)), "--out", str(tmp_path / "p.npz")])
+    assert rc == 0, capsys.readouterr().err
+    a, b = load_demo(tmp_path / "tf.npz"), load_demo(tmp_path / "p.npz")
+    assert isinstance(a, GraspDemo) and len(a.indices) > 0
+    np.testing.assert_allclose(a.T_object_gripper, b.T_object_gripper, atol=1e-9)
+    np.testing.assert_array_equal(a.indices, b.indices)
+    np.testing.assert_allclose(a.points_gripper, b.points_gripper, atol=1e-6)
+    assert a.width == pytest.approx(b.width, abs=1e-9)
+
+    # user errors: one line, exit 2, before any fitting
+    capsys.readouterr()
+    out = ["--out", str(tmp_path / "x.npz")]
+    for extra, want in [
+        (["--gripper-frame", "panda_tcp", "--pose", str(_pose_file(tmp_path, T))], "exactly one"),
+        ([], "exactly one"),
+        (["--gripper-frame", "panda_hand"], f"{rec}: no TF frame 'panda_hand'"),
+    ]:
+        assert main([*base, *extra, *out]) == 2
+        err = capsys.readouterr().err.strip()
+        assert want in err and "\n" not in err, err
+    rc = main(["demo", "grasp", "--category", "mug", "--gripper-frame", "panda_tcp", *out])
+    assert rc == 2 and "needs --from" in capsys.readouterr().err
