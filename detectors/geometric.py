@@ -1,6 +1,8 @@
 """The default detector, no weights: objects are what stands on the table.
 
 RANSAC table plane → DBSCAN clusters of the points above it (inside the table's outline)
+→ touching objects split by colour (DBSCAN over position + Lab colour; a part must stand
+on the table and have an object's size, and parts stacked over one footprint stay one)
 → each cluster projected back to an image mask → a label: a cheap size/shape test
 shortlists categories, the shortlisted category models are fitted (warp's public API)
 and the lowest cost wins; `unknown` when even that cost is above a threshold.
@@ -61,6 +63,14 @@ class ClusterParams:
     max_base_height: float = 0.05  # a cluster's lowest point must be this close to the table
     max_extent: float = 0.45
     hull_margin: float = 0.0  # clusters must stand inside the table inliers' 2-D hull
+    split_colour: bool = True  # split clusters of touching objects by colour (`_split_by_colour`)
+    split_lab_scale: float = 0.001  # metres per Lab unit in the joint xyz + colour space
+    split_lab_bin: float = 6.0  # Lab units per colour cell of the joint voxel grid
+    split_min_points: int = 150  # joint-grid cells of a part that may become an object
+    split_max_overlap: float = 0.3  # parts whose footprints overlap more are one object
+    split_max_base: float = 0.04  # a part's lowest point is this close to the table
+    split_min_contrast: float = 23.0  # parts whose mean colours differ less are one object
+    split_lightness_weight: float = 0.5  # of L in that contrast: shading changes lightness
 
 
 @dataclass(frozen=True)
@@ -159,6 +169,10 @@ def find_clusters(
     bounds = np.searchsorted(pixel_label[order], [big, big + 1])
     groups = [order[bounds[0][i] : bounds[1][i]] for i in range(len(big))]
     groups = _merge_through_holes(groups, pix, pts, frame.depth, params)
+    if params.split_colour:
+        lab = _lab_image(frame.color).reshape(-1, 3)[pix]
+        local = transform_points(T_table_world, pts)
+        groups = [part for g in groups for part in _split_by_colour(g, local, lab, params)]
     H, W = frame.depth.shape
     out = []
     for sel in groups:
@@ -178,6 +192,85 @@ def find_clusters(
         out.append(Cluster(points=cp, mask=mask.reshape(H, W), height=height, extents=ext))
     out.sort(key=lambda c: -len(c.points))
     return out
+
+
+def _lab_image(color: np.ndarray) -> np.ndarray:
+    """CIE Lab (L 0-100) of an RGB uint8 image, median-filtered against sensor noise."""
+    import cv2
+
+    rgb = cv2.medianBlur(np.ascontiguousarray(color, dtype=np.uint8), 5)
+    return cv2.cvtColor(rgb.astype(np.float32) / 255.0, cv2.COLOR_RGB2Lab)
+
+
+def _plausible_part(local: np.ndarray, params: ClusterParams) -> bool:
+    """Whether table-frame points could be an object of their own (stands on the table, has size)."""
+    height = float(np.percentile(local[:, 2], 99))
+    ext = _horizontal_extents(local[:, :2])
+    return (
+        float(local[:, 2].min()) <= params.split_max_base
+        and height >= params.min_object_height
+        and ext[0] >= params.min_object_extent
+    )
+
+
+def _footprint_overlap(a: np.ndarray, b: np.ndarray) -> float:
+    """Fraction of the 2-D points `a` inside the convex hull of the 2-D points `b`."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:
+        eq = ConvexHull(b).equations
+    except (QhullError, ValueError):  # degenerate hull (collinear or too few points)
+        return 0.0
+    return float(np.mean(np.all(a @ eq[:, :2].T + eq[:, 2] <= 0.0, axis=1)))
+
+
+def _split_by_colour(
+    group: np.ndarray, local: np.ndarray, lab: np.ndarray, params: ClusterParams
+) -> list[np.ndarray]:
+    """The cluster `group` (indices into `local`, table-frame points) split into touching objects.
+
+    Points are binned on a joint grid of position (`voxel`) and Lab colour
+    (`split_lab_bin`); DBSCAN over the cells' mean position and scaled colour separates
+    surfaces that touch in 3-D but differ in colour. Components that could be objects
+    (`_plausible_part`, at least `split_min_points` cells) become seeds; the other cells
+    join the nearest seed in 3-D; seeds of about one colour (`split_min_contrast`, with
+    lightness down-weighted against shading) or whose footprints on the table overlap (a
+    bowl's inside and outside) are merged back. One part: `[group]`.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    xyz, col = local[group].astype(np.float64), lab[group].astype(np.float64)
+    keys = np.concatenate(
+        [np.floor(xyz / params.voxel), np.floor(col / params.split_lab_bin)], axis=1
+    ).astype(np.int64)
+    _, cell, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    cell = cell.reshape(-1)
+    feats = np.concatenate([xyz, col * params.split_lab_scale], axis=1)
+    means = np.stack([np.bincount(cell, feats[:, d]) for d in range(6)], axis=1) / counts[:, None]
+    labels = dbscan_labels(means.astype(np.float32), params.eps, params.min_points)
+    sizes = np.bincount(labels[labels >= 0]) if np.any(labels >= 0) else np.zeros(0, int)
+    point_label = labels[cell]
+    seeds = [
+        k
+        for k in np.nonzero(sizes >= params.split_min_points)[0]
+        if _plausible_part(xyz[point_label == k], params)
+    ]
+    if len(seeds) < 2:
+        return [group]
+    is_seed = np.isin(point_label, seeds)
+    _, nearest = cKDTree(xyz[is_seed]).query(xyz[~is_seed], k=1)
+    owner = np.searchsorted(seeds, point_label)
+    owner[~is_seed] = owner[is_seed][nearest]
+    weight = np.array([params.split_lightness_weight, 1.0, 1.0])
+    tone = np.stack([col[owner == i].mean(axis=0) * weight for i in range(len(seeds))])
+    same = np.linalg.norm(tone[:, None] - tone[None], axis=2) < params.split_min_contrast
+    for i, j in zip(*np.nonzero(~same), strict=True):
+        a, b = xyz[owner == i, :2], xyz[owner == j, :2]
+        same[i, j] = _footprint_overlap(a, b) > params.split_max_overlap
+    _, merged = connected_components(coo_matrix(same), directed=False)
+    parts = [group[merged[owner] == m] for m in np.unique(merged)]
+    return parts if len(parts) > 1 else [group]
 
 
 def _merge_through_holes(

@@ -67,3 +67,38 @@ def test_bad_option_is_a_detector_error():
 
     with pytest.raises(DetectorError):
         GeometricDetector(DetectorConfig(options=(("shortlist", "two"),)))
+
+
+def _touching_boxes_frame(make_frame, colours: tuple[tuple[int, int, int], ...]):
+    """Two boxes standing face to face on the table, each painted one RGB colour."""
+    import trimesh
+
+    left = trimesh.creation.box((0.08, 0.08, 0.12))
+    left.apply_translation((-0.04, 0.0, 0.06))
+    right = trimesh.creation.box((0.08, 0.08, 0.08))
+    right.apply_translation((0.04, 0.0, 0.04))
+    meshes = [("left_a", "box", left), ("right_a", "box", right)]
+    frame = make_frame(meshes=meshes)
+    inst = frame.ground_truth.instance_mask
+    for k, rgb in enumerate(colours, start=1):
+        frame.color[inst == k] = rgb
+    return frame
+
+
+def test_touching_objects_of_different_colours_are_split(tabletop_frame):
+    frame = _touching_boxes_frame(tabletop_frame, ((200, 40, 30), (30, 60, 200)))
+    table = find_table(frame, seed=0)
+    assert table is not None
+    clusters = find_clusters(frame, table)
+    gt = frame.ground_truth
+    assert len(clusters) == 2
+    for k in (1, 2):
+        truth = gt.instance_mask == k
+        best = max(_iou(c.mask, truth) for c in clusters)
+        assert best > 0.8, (gt.ids[k - 1], best)
+
+
+def test_touching_objects_of_one_colour_stay_one_cluster(tabletop_frame):
+    frame = _touching_boxes_frame(tabletop_frame, ((200, 40, 30), (200, 40, 30)))
+    table = find_table(frame, seed=0)
+    assert len(find_clusters(frame, table)) == 1

@@ -82,18 +82,7 @@ def test_every_object_rests_on_the_table(real_results, frame_index, name):
 
 @pytest.mark.parametrize(
     "frame_index",
-    [
-        pytest.param(
-            0,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="the dark mug stands against the mustard bottle and a can: the "
-                "geometric detector merges touching objects into one cluster",
-            ),
-        ),
-        1,
-        2,
-    ],
+    [0, 1, 2],
 )
 def test_objects_are_distinct(real_results, frame_index):
     """No cluster covers two of the objects."""
