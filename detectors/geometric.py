@@ -408,10 +408,8 @@ class GeometricDetector:
         cats = shortlist(self.config.categories, cl.height, cl.extents[0], self.shortlist_size)
         if not self.use_fit:
             return cats[0], 0.5, None
-        try:
-            from warp.fit import FitConfig, fit_shape
-        except ImportError:
-            return cats[0], 0.0, None
+        from warp.fit import FitConfig, fit_shape
+
         pts = clean_object_cloud(cl.points, table, self.cloud, seed=seed)
         if len(pts) < self.cloud.min_points:
             return "unknown", 0.0, None

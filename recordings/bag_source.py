@@ -106,18 +106,26 @@ class Rosbag2Source:
             for src in self._mcaps:
                 yield from src.messages(topics)
             return
-        store = _typestore(ros1=False)
         reader = self._reader()
-        try:
-            conns = [c for c in reader.connections if c.topic in topics]
-            for conn, t, raw in reader.messages(connections=conns):
-                yield from _convert(store, conn, t, raw, ros1=False, label=self.path)
-        except RecordingError:
-            raise
-        except Exception as exc:
-            raise RecordingError(f"{self.path}: corrupt rosbag2 ({_first_line(exc)})") from None
-        finally:
-            reader.close()
+        yield from _read_indexed(reader, topics, ros1=False, label=self.path, what="rosbag2")
+
+
+def _read_indexed(
+    reader, topics: set[str], *, ros1: bool, label, what: str
+) -> Iterator[tuple[str, int, object]]:
+    """Decoded messages on `topics` from an open rosbags reader (closed at the end); any
+    reader failure becomes a one-line RecordingError naming the file."""
+    store = _typestore(ros1=ros1)
+    try:
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn, t, raw in reader.messages(connections=conns):
+            yield from _convert(store, conn, t, raw, ros1=ros1, label=label)
+    except RecordingError:
+        raise
+    except Exception as exc:
+        raise RecordingError(f"{label}: corrupt {what} ({_first_line(exc)})") from None
+    finally:
+        reader.close()
 
 
 def _convert(store, conn, t, raw, ros1: bool, label) -> Iterator[tuple[str, int, object]]:
@@ -209,21 +217,11 @@ class Rosbag1Source:
             return (reader.start_time, reader.end_time) if reader.message_count else None
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, int, object]]:
-        store = _typestore(ros1=True)
         if self._index_error is not None:
-            yield from self._linear_messages(store, topics)
+            yield from self._linear_messages(_typestore(ros1=True), topics)
             return
         reader = self._open()
-        try:
-            conns = [c for c in reader.connections if c.topic in topics]
-            for conn, t, raw in reader.messages(connections=conns):
-                yield from _convert(store, conn, t, raw, ros1=True, label=self.path)
-        except RecordingError:
-            raise
-        except Exception as exc:
-            raise RecordingError(f"{self.path}: corrupt ROS 1 bag ({_first_line(exc)})") from None
-        finally:
-            reader.close()
+        yield from _read_indexed(reader, topics, ros1=True, label=self.path, what="ROS 1 bag")
 
     # -- linear scan of an unindexed bag ---------------------------------------------
     def _linear_connections(self):
