@@ -23,6 +23,7 @@ without the upright prior).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import platform
 import sys
@@ -226,13 +227,16 @@ def placement_trial(task, condition, k, ctx) -> dict:
         cloud_p, cam_p = observe(parent, T_parent, rng, ctx.noise)
         fit_c = fit(ctx.model(task.child), cloud_c, cam_c, condition == "upright", ctx.seed + k)
         fit_p = fit(ctx.model(task.parent), cloud_p, cam_p, True, ctx.seed + k)
-        placement = ctx.place_demo(task.demo).transfer(fit_c, fit_p)
+        placement = ctx.place_demo(task.demo).transfer(fit_c, fit_p, **ctx.transfer_options)
     except Exception as exc:  # a failed fit or transfer is a failed trial, with its reason
         return {**rec, "success": False, "reason": f"perception: {type(exc).__name__}: {exc}"}
     # move the TRUE child by the motion predicted for its fitted frame
     motion = placement.T_world_child @ np.linalg.inv(fit_c.T_world_object)
     T_new = motion @ T_child
-    out = check_placement(child, T_new, parent, T_parent, ctx.place_config)
+    config = ctx.place_config
+    if task.name == "mug_on_tree":  # a hang: judged by where it rests, not how far it fell
+        config = dataclasses.replace(config, max_drop=None, min_support_height=0.15)
+    out = check_placement(child, T_new, parent, T_parent, config)
     return {
         **rec,
         "success": out.success,
@@ -287,6 +291,11 @@ class Context:
         from warp.physics import GraspCheckConfig, PlaceCheckConfig, WorldConfig
 
         self.seed = args.seed
+        # "paper": the Kabsch pose as it comes; "ours": pushed out of the fitted parent
+        # and lifted (`PlaceDemo.transfer` defaults)
+        self.transfer_options = {"resolve": False, "lift": 0.0} if args.placement == "paper" else {}
+        if args.lift is not None:
+            self.transfer_options["lift"] = args.lift
         self.noise = not args.no_noise
         self.models_dir = args.models
         self.demos_dir = args.demos
@@ -404,6 +413,8 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
             "demos": str(args.demos or "shipped (warp/demos, one per task)"),
             "demos_rebuilt_for_models": ctx.demos_rebuilt,
             "gripper": args.gripper,
+            "placement": args.placement,
+            "lift": args.lift,
             "noise": not args.no_noise,
             "conditions": list(args.conditions),
         },
@@ -458,6 +469,19 @@ def parse(argv=None):
     ap.add_argument("--conditions", default=",".join(CONDITIONS))
     ap.add_argument(
         "--grasp", default=",".join(GRASP_CATEGORIES), help="grasp categories ('' = none)"
+    )
+    ap.add_argument(
+        "--placement",
+        choices=("ours", "paper"),
+        default="ours",
+        help="placement transfer: ours (push-out of the fitted parent + 5 mm lift, the "
+        "default) or the paper's plain Kabsch",
+    )
+    ap.add_argument(
+        "--lift",
+        type=float,
+        default=None,
+        help="release height above the predicted placement, m (default: the transfer's)",
     )
     ap.add_argument("--no-noise", action="store_true", help="render without depth noise")
     ap.add_argument("--quiet", action="store_true")

@@ -206,15 +206,27 @@ def mug_on_tree(mug_model: Any, tree_model: Any) -> tuple[Any, Any]:
         raise WarpError("build_demos: no handle opening found on the mug")
     z, outer, inner = rows[len(rows) // 2]
     hole = np.array([0.5 * (outer + inner), 0.0, z])
-    # branch: the tree points far from the post; take the highest branch's tip region
+    # branch: the tree points far from the post axis (the foot's centre: the frame is
+    # centred on the bounding box, which a long branch pulls off the post); take the
+    # highest branch's tip region
     p = tree.points_object.astype(np.float64)
-    r = np.linalg.norm(p[:, :2], axis=1)
+    foot = p[p[:, 2] < 0.1 * p[:, 2].max()]
+    axis = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+    r = np.linalg.norm(p[:, :2] - axis, axis=1)
     far = p[r > 0.5 * r.max()]
-    tip = far[np.argmax(far[:, 2] + 0.3 * np.linalg.norm(far[:, :2], axis=1))]
+    tip = far[np.argmax(far[:, 2] + 0.3 * r[r > 0.5 * r.max()])]
     near = far[np.linalg.norm(far - tip, axis=1) < 0.06]
-    centre = near.mean(axis=0)
-    _, _, vt = np.linalg.svd(near - centre)
-    d = vt[0] if vt[0][:2] @ tip[:2] > 0 else -vt[0]
+    mid = near.mean(axis=0)
+    _, _, vt = np.linalg.svd(near - mid)
+    d = vt[0] if vt[0][:2] @ (tip[:2] - axis) > 0 else -vt[0]
+    # hang the handle 65 % of the way out along the branch: at the tip it slides off,
+    # close in the body hits the post
+    t = np.linspace(-0.3, 0.3, 601)
+    line = mid + t[:, None] * d
+    reach = np.linalg.norm(line[:, :2] - axis, axis=1)
+    target = 0.65 * float(np.linalg.norm(tip[:2] - axis))
+    outward = (line[:, :2] - axis) @ (tip[:2] - axis) > 0
+    centre = line[np.argmin(np.abs(reach - target) + 1e3 * ~outward)]
     up = np.array([0.0, 0.0, 1.0])
     zc = up - (up @ d) * d
     zc /= np.linalg.norm(zc)

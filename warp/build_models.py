@@ -13,7 +13,9 @@ from __future__ import annotations
 import dataclasses
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import trimesh
 import typer
@@ -34,9 +36,33 @@ MAX_MODEL_BYTES = 5 * 1024 * 1024
 SHIPPED_CONFIG = LearnConfig(normalize_radius=1.0)
 
 
-def training_seeds(n_instances: int, seed_base: int = TRAINING_SEED_BASE) -> list[int]:
-    """The procedural seeds a shipped model is learned from."""
-    return [seed_base + i for i in range(n_instances)]
+def _single_branch(params: Any) -> bool:
+    return params.n_branches == 1
+
+
+# Which sampled instances a model learns from (default: all). Trees: one-branch ones
+# only. CPD from a one-branch canonical onto trees with more branches pulls the post
+# out towards the extra branches, so the PCA mean became a flat blade with a stub of a
+# branch, and a two-branch canonical let a fit match a seen branch with the wrong model
+# branch (measured: mugs hung 180 deg round the post in the mug-on-tree benchmark).
+# The paper's tree model is likewise learned from one-branch trees.
+TRAINING_FILTER: dict[str, Callable[[Any], bool]] = {"tree": _single_branch}
+
+
+def training_seeds(
+    n_instances: int, seed_base: int = TRAINING_SEED_BASE, category: str | None = None
+) -> list[int]:
+    """The procedural seeds a shipped model is learned from: the first `n_instances`
+    from `seed_base` on whose draws pass the category's `TRAINING_FILTER`."""
+    keep = TRAINING_FILTER.get(category) if category else None
+    seeds, s = [], seed_base
+    while len(seeds) < n_instances:
+        if keep is None or keep(sample_params(category, s)):
+            seeds.append(s)
+        s += 1
+        if s - seed_base > 100 * n_instances:
+            raise WarpError(f"too few {category} draws pass the training filter")
+    return seeds
 
 
 def training_meshes(
@@ -44,7 +70,7 @@ def training_meshes(
 ) -> tuple[list[trimesh.Trimesh], list[dict]]:
     """Seeded procedural instances of `category` and their parameters (as dicts)."""
     meshes, params = [], []
-    for s in training_seeds(n_instances, seed_base):
+    for s in training_seeds(n_instances, seed_base, category):
         p = sample_params(category, s)
         meshes.append(build(p))
         params.append({"seed": s, **dataclasses.asdict(p)})

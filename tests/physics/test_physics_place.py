@@ -102,3 +102,29 @@ def test_container_with_the_table_as_floor_holds_its_bottle(place_config):
     T[0, 3] = 0.2  # outside the walls: on the table
     out = check_placement(bottle, T, container, np.eye(4), place_config)
     assert not out.success and out.reason == "fell to table"
+
+
+@pytest.mark.slow
+def test_hang_rule_judges_where_the_mug_rests(mug, tree, hang_pose, place_config):
+    """With `min_support_height`, a mug resting on the tree's foot is "dropped" however
+    little it fell, and a hung mug passes however far it swung (no `max_drop`)."""
+    import dataclasses
+
+    tree_mesh, start, d, _ = tree
+    hang = dataclasses.replace(place_config, max_drop=None, min_support_height=0.15)
+    out = check_placement(mug, hang_pose(mug, start, d), tree_mesh, np.eye(4), hang)
+    assert out.success, out
+    # standing on the round base beside the post (handle turned away), 2 mm above it:
+    # it touches the tree only low down
+    from warp.procedural import MugParams
+
+    p = tree_mesh.vertices
+    base_top = float(p[p[:, 2] < 0.03][:, 2].max())
+    axis_x = mug.bounds[0][0] + MugParams().radius  # body axis in the mug frame
+    on_foot = np.diag([-1.0, -1.0, 1.0, 1.0])  # 180 deg about z: handle along -x
+    on_foot[:3, 3] = [start[0] - 0.062 + axis_x, start[1], base_top + 0.002]
+    strict = check_placement(mug, on_foot, tree_mesh, np.eye(4), hang)
+    assert strict.touching_parent and strict.drop < 0.01, strict
+    assert not strict.success and strict.reason == "dropped"
+    loose = check_placement(mug, on_foot, tree_mesh, np.eye(4), place_config)
+    assert loose.success  # the default rule only looks at how far it fell

@@ -157,3 +157,32 @@ def test_overrides_and_bad_parameters():
         make_mesh("bowl", radius=-1.0)
     with pytest.raises(WarpError):
         TreeParams(n_branches=4)
+
+
+def test_tree_styles_stands_and_posts():
+    """Both families are drawn: stands with a round foot, and posts (round or square)
+    that end flat at z = 0 with nothing wider than the post down there."""
+    draws = [sample_params("tree", s) for s in range(40)]
+    assert {p.base for p in draws} == {True, False}
+    assert {p.square_post for p in draws if not p.base} == {True, False}
+    for p in draws[:12]:
+        mesh = build(p)
+        assert mesh.is_watertight
+        foot = mesh.section(plane_origin=[0, 0, 0.004], plane_normal=[0, 0, 1]).bounds
+        width = foot[1][:2] - foot[0][:2]
+        if p.base:
+            assert width.min() == pytest.approx(2 * p.base_radius, rel=0.02)
+        elif p.square_post:
+            side = p.post_radius * np.sqrt(2.0)
+            assert width == pytest.approx([side, side], abs=1e-4)  # faces along x and y
+        else:
+            assert width.max() == pytest.approx(2 * p.post_radius, rel=0.02)
+
+
+def test_tree_first_branch_is_highest_and_posts_reach_far():
+    for s in range(30):
+        p = sample_params("tree", s)
+        h = p.branch_height[: p.n_branches]
+        assert h[0] == max(h)
+        if not p.base:
+            assert 0.35 * p.height <= p.branch_length[0] <= 0.55 * p.height

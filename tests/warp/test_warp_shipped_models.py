@@ -31,7 +31,7 @@ def test_every_category_is_shipped_small_and_loads(category):
     assert model.category == category
     assert model.metadata["source"] == "warp.procedural"
     seeds = [p["seed"] for p in model.metadata["procedural_params"]]
-    assert len(seeds) >= 10 and seeds == training_seeds(len(seeds))
+    assert len(seeds) >= 10 and seeds == training_seeds(len(seeds), category=category)
     # The mean shape is a plausible object in metres, resting near z = 0.
     pts = model.warp_points(np.zeros(model.n_components, dtype=np.float32))
     extent = pts.max(0) - pts.min(0)
@@ -60,3 +60,14 @@ def test_build_refuses_bad_requests(tmp_path):
         build_all(["teapot"], tmp_path, progress=False)
     with pytest.raises(WarpError, match=">= 3 instances"):
         build_category("mug", n_instances=2)
+
+
+def test_tree_model_learns_from_one_branch_trees_only():
+    from warp.procedural import sample_params
+
+    seeds = training_seeds(10, category="tree")
+    assert all(sample_params("tree", s).n_branches == 1 for s in seeds)
+    assert seeds == sorted(seeds) and seeds[0] >= 1000
+    assert training_seeds(4, category="mug") == [1000, 1001, 1002, 1003]
+    meta = load_model("tree").metadata
+    assert [p["seed"] for p in meta["procedural_params"]] == seeds

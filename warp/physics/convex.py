@@ -33,8 +33,11 @@ FORMAT_VERSION = 1
 class VhacdConfig:
     """V-HACD settings (pybullet.vhacd keywords); part of the cache key."""
 
-    resolution: int = 100_000
-    concavity: float = 0.0015
+    # Fine enough that mug handles stay open: at 100k voxels and concavity 0.0015 the
+    # hulls filled 24-63 % of the ShapeNet mugs' handle openings (so a branch through
+    # the real opening started in penetration or found no loop); here 6-17 %.
+    resolution: int = 1_000_000
+    concavity: float = 0.0005
     depth: int = 20
     max_vertices_per_hull: int = 64
     min_volume_per_hull: float = 0.0001

@@ -6,8 +6,9 @@ predicted pose and released. It fails at once if it starts interpenetrating the
 parent or the table by more than `max_penetration` (measured with pybullet closest
 points before any step, so a prediction cannot "succeed" by being pushed out of a
 collision); otherwise the world runs for `settle_s` seconds and the placement succeeds
-when the child touches the parent, does not touch the table, and has not dropped more
-than `max_drop` (falling from a branch onto the tree's foot is not a hang).
+when the child touches the parent, does not touch the table, and has not "dropped":
+fallen more than `max_drop`, or (with `min_support_height`) come to rest touching the
+parent only low down, as a mug that slid off a branch onto the tree's foot does.
 """
 
 from __future__ import annotations
@@ -29,7 +30,10 @@ class PlaceCheckConfig:
     friction: float = 0.6
     max_penetration: float = 0.005  # m, before release
     settle_s: float = 2.0
-    max_drop: float = 0.10  # m the child's centre may fall while settling
+    max_drop: float | None = 0.10  # m the child's centre may fall while settling (None: any)
+    # fraction of the parent's height: the child must touch the parent above it (None: off).
+    # For hanging, where swinging into the hang drops a mug's centre by up to ~10 cm.
+    min_support_height: float | None = None
     contact_tolerance: float = 0.002  # m
 
 
@@ -63,6 +67,11 @@ def _penetration(
     w.remove(probe_child.id)
     w.remove(probe_parent.id)
     return min(one, other)
+
+
+def _z_range(mesh: trimesh.Trimesh, T_world: np.ndarray) -> tuple[float, float]:
+    z = np.asarray(mesh.vertices) @ np.asarray(T_world)[2, :3] + np.asarray(T_world)[2, 3]
+    return float(z.min()), float(z.max())
 
 
 def _table_penetration(mesh: trimesh.Trimesh, T_world: np.ndarray) -> float:
@@ -117,13 +126,19 @@ def check_placement(
         T_end = w.object_pose(child)
         drop = float(z0 - (T_end @ np.append(child.com, 1.0))[2])
         on_parent = w.touching(child.id, parent.id, config.contact_tolerance)
+        low = False
+        if config.min_support_height is not None and on_parent:
+            pts = w.client.getClosestPoints(child.id, parent.id, config.contact_tolerance)
+            z = np.asarray([p[6][2] for p in pts])  # contact points on the parent
+            lo, hi = _z_range(parent_mesh, T_world_parent)
+            low = bool(z.max() < lo + config.min_support_height * (hi - lo))
         table_pts = w.client.getClosestPoints(child.id, table, config.contact_tolerance)
         on_table = _outside_footprint(
             np.asarray([p[6][:2] for p in table_pts]).reshape(-1, 2), parent_mesh, T_world_parent
         )
     if on_table:
         reason = "fell to table"
-    elif drop > config.max_drop:
+    elif low or (config.max_drop is not None and drop > config.max_drop):
         reason = "dropped"
     elif not on_parent:
         reason = "no support"
