@@ -270,7 +270,14 @@ def grasp_trial(category, k, ctx) -> dict:
         return {**rec, "success": False, "reason": "no grasp"}
     g = grasps[0]
     out = check_grasp(
-        mesh, T_obj, ctx.gripper, g.T_world_gripper, g.width, ctx.grasp_config, seed=k
+        mesh,
+        T_obj,
+        ctx.gripper,
+        g.T_world_gripper,
+        g.width,
+        ctx.grasp_config,
+        seed=k,
+        opening=g.opening,
     )
     return {
         **rec,

@@ -279,10 +279,14 @@ def initial_fit(model: Any, seed: int = 0) -> Any:
     return fit_object(model, cloud, seed=seed)
 
 
+# (name, child, parent, builder, release height above the predicted pose in metres).
+# Set down from 1.5 cm, a child resting on or in its parent absorbs a single-view fit's
+# height error (bowl on mug: 65/85 -> 95/95 % in the physics benchmark, 20 trials);
+# a hung mug dropped that far bounces off the branch (40/35 -> 35/20 %), so 5 mm.
 PLACEMENTS = (
-    ("mug_on_tree", "mug", "tree", mug_on_tree),
-    ("bowl_on_mug", "bowl", "mug", bowl_on_mug),
-    ("bottle_in_box", "bottle", "box", bottle_in_box),
+    ("mug_on_tree", "mug", "tree", mug_on_tree, 0.005),
+    ("bowl_on_mug", "bowl", "mug", bowl_on_mug, 0.015),
+    ("bottle_in_box", "bottle", "box", bottle_in_box, 0.015),
 )
 
 
@@ -334,7 +338,7 @@ def build(
                 f"{demo.width * 1000:.1f} mm",
                 file=sys.stderr,
             )
-    for name, child_cat, parent_cat, make in PLACEMENTS:
+    for name, child_cat, parent_cat, make, release_lift in PLACEMENTS:
         if only and name not in only:
             continue
         cm, pm = model(child_cat), model(parent_cat)
@@ -347,6 +351,7 @@ def build(
             metadata={
                 "child_model_fingerprint": model_fingerprint(cm),
                 "parent_model_fingerprint": model_fingerprint(pm),
+                "release_lift": release_lift,
                 "made_by": "warp.build_demos",
             },
         )

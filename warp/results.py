@@ -51,6 +51,7 @@ class Grasp:
     demo: str
     collision_free: bool
     contacts: np.ndarray | None = None  # (K, 3) float32 world-frame contact points
+    opening: float | None = None  # pre-grasp opening (m) the collision checks cleared
 
 
 @dataclass(frozen=True)

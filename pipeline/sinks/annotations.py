@@ -10,7 +10,8 @@ Line schema (version 1; every line one frame, keys always present):
                   "status": "ok" | "rejected" | "failed", "reason": str | null,
                   "mesh": str | null,
                   "grasps": [{"pose": 4x4, "width": float | null, "score": float | null,
-                              "demo": str, "collision_free": bool}]}],
+                              "demo": str, "collision_free": bool,
+                              "opening": float | null}]}],
      "placements": [{"child": str, "parent": str, "pose": 4x4, "score": float | null,
                      "demo": str}]}
 
@@ -88,6 +89,7 @@ def object_record(obj: ObjectResult) -> dict[str, Any]:
                 "score": _scalar(g.score),
                 "demo": str(g.demo),
                 "collision_free": bool(g.collision_free),
+                "opening": None if g.opening is None else _scalar(g.opening),
             }
             for k, g in enumerate(obj.grasps)
         ],
@@ -169,7 +171,7 @@ def _check_opt(x: Any, pred, what: str, where: str) -> None:
 
 OBJECT_KEYS = ("id", "label", "score", "box_xyxy", "pose", "scale", "latent", "confidence",
                "cost", "status", "reason", "mesh", "grasps")  # fmt: skip
-GRASP_KEYS = ("pose", "width", "score", "demo", "collision_free")
+GRASP_KEYS = ("pose", "width", "score", "demo", "collision_free", "opening")
 PLACEMENT_KEYS = ("child", "parent", "pose", "score", "demo")
 FRAME_KEYS = ("version", "frame", "t_ns", "source", "table", "objects", "placements")
 
@@ -214,7 +216,7 @@ def validate_record(rec: Any) -> None:
             gw = f"{w}.grasps[{k}]"
             _check_keys(g, GRASP_KEYS, gw)
             _check_mat(g["pose"], f"{gw}.pose")
-            for key in ("width", "score"):
+            for key in ("width", "score", "opening"):
                 _check_opt(g[key], _is_num, "a finite number", f"{gw}.{key}")
             if not isinstance(g["demo"], str):
                 raise ValueError(f"{gw}.demo must be a string")

@@ -112,3 +112,28 @@ def test_demo_refuses_a_gripper_that_misses(shapes, gripper) -> None:
         GraspDemo.from_fit(fit, gripper, T, 0.04)
     with pytest.raises(WarpError, match="opening"):
         GraspDemo.from_fit(fit, gripper, rim_pose(mug, np.eye(4), gripper), 0.5)
+
+
+def test_opening_narrows_when_the_wide_opening_would_collide(shapes, gripper) -> None:
+    """The pre-grasp opening is the widest of 2, 1, 0.5 cm a side that clears the scene:
+    an observed blob where the 2 cm-open outer finger would be gives the 1 cm opening."""
+    from warp.interaction.grasp import GraspTransferConfig
+    from warp.kabsch import transform_points
+
+    mug = shapes.MugShape()
+    fit = shapes.make_fit("mug", *shapes.mug_points(mug), np.eye(4))
+    demo = GraspDemo.from_fit(fit, gripper, rim_pose(mug, np.eye(4), gripper), 0.04)
+    c = GraspTransferConfig().clearance
+    free = demo.transfer(fit, gripper, table=TABLE)
+    assert free.collision_free
+    assert free.opening == pytest.approx(min(gripper.max_width, free.width + 2 * c))
+    # in the gripper frame: beyond the inner face of the 2 cm-open outer finger by 1.5 cm
+    # (inside that 2 cm-thick finger), 0.5 cm beyond the 1 cm-open finger's outer face
+    pads = np.asarray(gripper.finger_inner_points(0.04, 200))
+    rng = np.random.default_rng(1)
+    p = np.array([0.0, free.width / 2 + 0.035, pads[:, 2].mean()])
+    blob = transform_points(free.T_world_gripper, p + rng.normal(scale=0.001, size=(30, 3)))
+    g = demo.transfer(fit, gripper, cloud=blob.astype(np.float32), table=TABLE)
+    assert g.collision_free
+    assert g.opening == pytest.approx(g.width + c)  # 1 cm a side
+    assert np.allclose(g.T_world_gripper, free.T_world_gripper)

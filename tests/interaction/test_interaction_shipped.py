@@ -31,7 +31,7 @@ def gripper():
 def models():
     from warp.model import load_model
 
-    cats = {s.category for s in GRASPS} | {c for _, a, b, _ in PLACEMENTS for c in (a, b)}
+    cats = {s.category for s in GRASPS} | {c for _, a, b, *_ in PLACEMENTS for c in (a, b)}
     return {c: load_model(c) for c in sorted(cats)}
 
 
@@ -109,3 +109,32 @@ def test_rim_grasp_on_fitted_procedural_mugs(models, gripper) -> None:
     world = closed[touch] @ grasp.T_world_gripper[:3, :3].T + grasp.T_world_gripper[:3, 3]
     top = float(mesh_b.vertices[:, 2].max())
     assert world[:, 2].min() > top - 0.035, "fingers close below the rim"
+
+
+def test_shipped_placements_carry_their_release_height(models) -> None:
+    """`transfer()` releases the child at the demo's own height above the Kabsch pose
+    (resting tasks from 1.5 cm, the hang from 5 mm); an explicit `lift` overrides it."""
+    from warp.build_demos import PLACEMENTS
+
+    lifts = {name: lift for name, *_, lift in PLACEMENTS}
+    for demo in place_demos():
+        assert demo.metadata["release_lift"] == lifts[demo.name]
+        child = canonical_fit(models[demo.child_category])
+        parent = canonical_fit(models[demo.parent_category], shapes_pose())
+        base = demo.transfer(child, parent, resolve=False, lift=0.0).T_world_child
+        own = demo.transfer(child, parent, resolve=False).T_world_child
+        up = parent.T_world_object[:3, 2]
+        assert np.allclose(own[:3, 3] - base[:3, 3], lifts[demo.name] * up, atol=1e-9)
+        forced = demo.transfer(child, parent, resolve=False, lift=0.03).T_world_child
+        assert np.allclose(forced[:3, 3] - base[:3, 3], 0.03 * up, atol=1e-9)
+    assert lifts["bowl_on_mug"] > lifts["mug_on_tree"]
+
+
+def shapes_pose() -> np.ndarray:
+    """A tilted parent pose, so "up" is the parent's axis and not the world's."""
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("xz", [0.3, 1.1]).as_matrix()
+    T[:3, 3] = (0.2, -0.1, 0.05)
+    return T

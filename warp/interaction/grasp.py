@@ -42,7 +42,12 @@ class GraspDemoConfig:
 class GraspTransferConfig:
     """How a transferred grasp is opened and scored."""
 
-    clearance: float = 0.01  # pre-grasp opening = contact width + 2 * clearance
+    # pre-grasp opening = contact width + 2 * clearance (capped at the stroke), the widest
+    # of clearance, /2, /4 that is collision-free. 2 cm a side first: single-view fits
+    # misjudge a width by 1-3 cm, and at 1 cm a side 4 of 60 benchmark grasps started
+    # with a finger in the object; narrower when the wide-open fingers would hit the
+    # object elsewhere (a mug handle pinched beside the body)
+    clearance: float = 0.02
     residual_scale: float = 0.005  # score factor exp(-rms / residual_scale)
     cloud_tolerance: int = 3  # observed points allowed inside the open gripper (noise)
     table_tolerance: float = 0.003  # gripper may dip this far below the table plane
@@ -300,10 +305,13 @@ class GraspDemo:
         width = max(y_left - y_right, 0.0)
         T = T @ translation(0.0, 0.5 * (y_left + y_right), 0.0)  # centre between the fingers
         feasible = width + 1e-4 <= gripper.max_width
-        open_width = float(min(gripper.max_width, width + 2.0 * config.clearance))
-        collide_obj, collide_cloud, collide_table = _collisions(
-            gripper, open_width, T, fit.points, cloud, table, config
-        )
+        for c in (config.clearance, config.clearance / 2, config.clearance / 4):
+            open_width = float(min(gripper.max_width, width + 2.0 * c))
+            collide_obj, collide_cloud, collide_table = _collisions(
+                gripper, open_width, T, fit.points, cloud, table, config
+            )
+            if not (collide_obj or collide_cloud or collide_table):
+                break
         if up is None and table is not None:
             up = np.asarray(table[0], dtype=np.float64)
         score = float(np.exp(-residual / config.residual_scale))
@@ -326,6 +334,7 @@ class GraspDemo:
             demo=self.name,
             collision_free=bool(collision_free and reachable),
             contacts=dst.astype(np.float32),
+            opening=open_width,
         )
 
     # -- files ---------------------------------------------------------------------------

@@ -27,6 +27,8 @@ from warp.interaction.common import farthest_point_indices, inverse, jsonable
 from warp.kabsch import kabsch, transform_points
 from warp.results import Placement, ShapeFit
 
+DEFAULT_LIFT = 0.005  # m, release height when a demo does not set its own
+
 
 @dataclass(frozen=True)
 class PlaceDemoConfig:
@@ -127,7 +129,7 @@ class PlaceDemo:
         parent: str = "parent",
         residual_scale: float = 0.01,
         resolve: bool = True,
-        lift: float = 0.005,
+        lift: float | None = None,
     ) -> Placement:
         """Where to put the child relative to the parent (both fits in the world frame).
 
@@ -137,7 +139,8 @@ class PlaceDemo:
         (`resolve_penetration`; ours, not in the paper), so the child is released
         touching rather than inside the parent, and raised by `lift` along the parent's
         up axis (its object z): released a little above, a small fit error drops the
-        child onto the parent instead of starting it in penetration.
+        child onto the parent instead of starting it in penetration. `lift=None` takes
+        the demo's own release height (`metadata["release_lift"]`, metres) or 5 mm.
         """
         if child_fit.points.shape[0] != self.n_child_points:
             raise WarpError(
@@ -157,6 +160,8 @@ class PlaceDemo:
         rms = float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
         if resolve:
             T_world_child = resolve_penetration(T_world_child, child_fit, parent_fit)
+        if lift is None:
+            lift = float(self.metadata.get("release_lift", DEFAULT_LIFT))
         if lift:
             T_world_child = T_world_child.copy()
             T_world_child[:3, 3] += lift * np.asarray(parent_fit.T_world_object)[:3, 2]

@@ -36,7 +36,7 @@ class GraspCheckConfig:
     finger_friction: float = 1.0
     finger_force: float = 40.0  # N per finger (Panda: 70 N continuous, both fingers)
     finger_speed: float = 0.1  # m/s closing speed
-    open_margin: float = 0.02  # m opened beyond the predicted width before closing
+    open_margin: float = 0.02  # m opened beyond `width` when no `opening` is given
     max_penetration: float = 0.005  # m, gripper vs object/table before closing
     settle_s: float = 0.3
     close_s: float = 0.6
@@ -180,18 +180,21 @@ def check_grasp(
     config: GraspCheckConfig = GraspCheckConfig(),
     *,
     seed: int = 0,
+    opening: float | None = None,
 ) -> GraspOutcome:
     """Close `gripper` at `T_world_gripper` on the object, lift, shake; judge the hold.
 
     `object_mesh` is the true mesh in its own frame (metres), resting on the table
-    z = 0 at `T_world_object`; `width` is the predicted opening (the fingers start at
-    `width + open_margin`, capped at the gripper's stroke). `seed` draws the shake
+    z = 0 at `T_world_object`; `width` is the predicted contact width: the fingers start
+    at `opening` (a `Grasp.opening`, the pre-grasp opening the transfer checked) or else
+    at `width + open_margin`, capped at the gripper's stroke. `seed` draws the shake
     axes, so the same inputs and seed replay exactly.
     """
     geo = gripper_geometry(gripper)
     T_wg = np.asarray(T_world_gripper, dtype=np.float64)
     rng = np.random.default_rng(seed)
-    start_width = float(np.clip(float(width) + config.open_margin, geo.min_width, geo.max_width))
+    start = float(width) + config.open_margin if opening is None else float(opening)
+    start_width = float(np.clip(start, geo.min_width, geo.max_width))
     # joint travel from fully open (the finger links are built at max_width)
     q0 = (geo.max_width - start_width) / (geo.max_width - geo.min_width) * geo.stroke
     with World(config.world) as w:
