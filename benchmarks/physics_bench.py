@@ -63,10 +63,11 @@ class Task:
     parent: str  # category of the parent model
     parent_folder: str  # mesh folder of the parent instances
     demo: str  # shipped demo file stem
+    hang: bool = False  # judged by where the child rests (on the parent above its foot)
 
 
 TASKS = (
-    Task("mug_on_tree", "mug", "tree", "tree_simple", "mug_on_tree"),
+    Task("mug_on_tree", "mug", "tree", "tree_simple", "mug_on_tree", hang=True),
     Task("bowl_on_mug", "bowl", "mug", "mug", "bowl_on_mug"),
     Task("bottle_in_container", "bottle", "box", "box", "bottle_in_box"),
 )
@@ -234,7 +235,7 @@ def placement_trial(task, condition, k, ctx) -> dict:
     motion = placement.T_world_child @ np.linalg.inv(fit_c.T_world_object)
     T_new = motion @ T_child
     config = ctx.place_config
-    if task.name == "mug_on_tree":  # a hang: judged by where it rests, not how far it fell
+    if task.hang:  # swinging into a hang drops the centre far; judge where it rests
         config = dataclasses.replace(config, max_drop=None, min_support_height=0.15)
     out = check_placement(child, T_new, parent, T_parent, config)
     return {
@@ -481,8 +482,8 @@ def parse(argv=None):
         "--placement",
         choices=("ours", "paper"),
         default="ours",
-        help="placement transfer: ours (push-out of the fitted parent + 5 mm lift, the "
-        "default) or the paper's plain Kabsch",
+        help="placement transfer: ours (push-out of the fitted parent + the demo's release "
+        "height, the default) or the paper's plain Kabsch",
     )
     ap.add_argument(
         "--lift",

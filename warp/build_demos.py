@@ -279,14 +279,22 @@ def initial_fit(model: Any, seed: int = 0) -> Any:
     return fit_object(model, cloud, seed=seed)
 
 
-# (name, child, parent, builder, release height above the predicted pose in metres).
+@dataclass(frozen=True)
+class PlaceSpec:
+    name: str
+    child: str
+    parent: str
+    make: Callable[[Any, Any], tuple[Any, Any]]  # (child model, parent model) -> fits
+    release_lift: float  # m above the predicted pose the child is let go
+
+
 # Set down from 1.5 cm, a child resting on or in its parent absorbs a single-view fit's
 # height error (bowl on mug: 65/85 -> 95/95 % in the physics benchmark, 20 trials);
 # a hung mug dropped that far bounces off the branch (40/35 -> 35/20 %), so 5 mm.
 PLACEMENTS = (
-    ("mug_on_tree", "mug", "tree", mug_on_tree, 0.005),
-    ("bowl_on_mug", "bowl", "mug", bowl_on_mug, 0.015),
-    ("bottle_in_box", "bottle", "box", bottle_in_box, 0.015),
+    PlaceSpec("mug_on_tree", "mug", "tree", mug_on_tree, 0.005),
+    PlaceSpec("bowl_on_mug", "bowl", "mug", bowl_on_mug, 0.015),
+    PlaceSpec("bottle_in_box", "bottle", "box", bottle_in_box, 0.015),
 )
 
 
@@ -338,11 +346,12 @@ def build(
                 f"{demo.width * 1000:.1f} mm",
                 file=sys.stderr,
             )
-    for name, child_cat, parent_cat, make, release_lift in PLACEMENTS:
+    for spec in PLACEMENTS:
+        name = spec.name
         if only and name not in only:
             continue
-        cm, pm = model(child_cat), model(parent_cat)
-        child, parent = make(cm, pm)
+        cm, pm = model(spec.child), model(spec.parent)
+        child, parent = spec.make(cm, pm)
         demo = PlaceDemo.from_fits(
             child,
             parent,
@@ -351,7 +360,7 @@ def build(
             metadata={
                 "child_model_fingerprint": model_fingerprint(cm),
                 "parent_model_fingerprint": model_fingerprint(pm),
-                "release_lift": release_lift,
+                "release_lift": spec.release_lift,
                 "made_by": "warp.build_demos",
             },
         )
@@ -382,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["GRASPS", "PLACEMENTS", "build", "model_fingerprint"]
+__all__ = ["GRASPS", "PLACEMENTS", "GraspSpec", "PlaceSpec", "build", "model_fingerprint"]
 
 if __name__ == "__main__":
     sys.exit(main())

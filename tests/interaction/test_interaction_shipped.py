@@ -31,14 +31,14 @@ def gripper():
 def models():
     from warp.model import load_model
 
-    cats = {s.category for s in GRASPS} | {c for _, a, b, *_ in PLACEMENTS for c in (a, b)}
+    cats = {s.category for s in GRASPS} | {c for p in PLACEMENTS for c in (p.child, p.parent)}
     return {c: load_model(c) for c in sorted(cats)}
 
 
 def test_every_shipped_demo_loads_and_matches_its_model(models) -> None:
     demos = load_demos()
     names = {d.name for d in demos}
-    assert {s.name for s in GRASPS} | {p[0] for p in PLACEMENTS} <= names
+    assert {s.name for s in GRASPS} | {p.name for p in PLACEMENTS} <= names
     for d in demos:
         if isinstance(d, GraspDemo):
             assert d.metadata["model_fingerprint"] == model_fingerprint(models[d.category]), (
@@ -116,7 +116,7 @@ def test_shipped_placements_carry_their_release_height(models) -> None:
     (resting tasks from 1.5 cm, the hang from 5 mm); an explicit `lift` overrides it."""
     from warp.build_demos import PLACEMENTS
 
-    lifts = {name: lift for name, *_, lift in PLACEMENTS}
+    lifts = {p.name: p.release_lift for p in PLACEMENTS}
     for demo in place_demos():
         assert demo.metadata["release_lift"] == lifts[demo.name]
         child = canonical_fit(models[demo.child_category])

@@ -109,14 +109,18 @@ def test_one_failing_object_does_not_stop_the_frame(primitive_frames):
     assert "failed" in summary.format()
 
 
-def test_truncated_recording_keeps_the_frames_before(primitive_frames):
-    def truncated():
-        yield primitive_frames[0]
-        raise RecordingError("scene.mcap: truncated after 1 frame")
+def _truncated(frames):
+    """A log that yields its first frame, then fails like a truncated file."""
+    yield frames[0]
+    raise RecordingError("scene.mcap: truncated after 1 frame")
 
+
+def test_truncated_recording_keeps_the_frames_before(primitive_frames):
     cfg = PipelineConfig(detector="masks")
     sink = Collect()
-    summary = process_recording(truncated(), cfg, [sink], quiet=True, stages=_stages(cfg))
+    summary = process_recording(
+        _truncated(primitive_frames), cfg, [sink], quiet=True, stages=_stages(cfg)
+    )
     assert summary.frames == 1 and len(sink.results) == 1
     assert summary.error == "scene.mcap: truncated after 1 frame"
     assert "stopped early" in summary.format()
@@ -198,13 +202,11 @@ def test_batched_detector_gets_frames_in_batches(primitive_frames):
 
 
 def test_batched_read_ahead_keeps_frames_before_truncation(primitive_frames):
-    def truncated():
-        yield primitive_frames[0]
-        raise RecordingError("scene.mcap: truncated after 1 frame")
-
     cfg = PipelineConfig(detector="masks")
     sink = Collect()
     stages = [SceneStage(cfg.table, cfg.seed), DetectStage(_batched_masks(4))]
-    summary = process_recording(truncated(), cfg, [sink], quiet=True, stages=stages)
+    summary = process_recording(
+        _truncated(primitive_frames), cfg, [sink], quiet=True, stages=stages
+    )
     assert summary.frames == 1 and len(sink.results) == 1
     assert summary.error == "scene.mcap: truncated after 1 frame"

@@ -125,13 +125,13 @@ def check_placement(
         w.step(w.steps_for(config.settle_s))
         T_end = w.object_pose(child)
         drop = float(z0 - (T_end @ np.append(child.com, 1.0))[2])
-        on_parent = w.touching(child.id, parent.id, config.contact_tolerance)
+        contacts = w.client.getClosestPoints(child.id, parent.id, config.contact_tolerance)
+        on_parent = bool(contacts)
         low = False
         if config.min_support_height is not None and on_parent:
-            pts = w.client.getClosestPoints(child.id, parent.id, config.contact_tolerance)
-            z = np.asarray([p[6][2] for p in pts])  # contact points on the parent
+            z = max(p[6][2] for p in contacts)  # highest contact point on the parent
             lo, hi = _z_range(parent_mesh, T_world_parent)
-            low = bool(z.max() < lo + config.min_support_height * (hi - lo))
+            low = bool(z < lo + config.min_support_height * (hi - lo))
         table_pts = w.client.getClosestPoints(child.id, table, config.contact_tolerance)
         on_table = _outside_footprint(
             np.asarray([p[6][:2] for p in table_pts]).reshape(-1, 2), parent_mesh, T_world_parent
