@@ -101,6 +101,7 @@ class GraspSpec:
     category: str
     pose: Callable[[Any, Any, float], np.ndarray]  # (fit, gripper, opening) -> T
     opening: float
+    priority: int = 0  # rank_grasps prefers lower among collision-free candidates
 
 
 def rim_pose(
@@ -154,6 +155,17 @@ def body_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
     return _back_off(fit, gripper, _frame([-1, 0, 0], [0, 1, 0], tool), opening)
 
 
+def neck_pose(fit: Any, gripper: Any, opening: float, depth: float = 0.025) -> np.ndarray:
+    """Top-down on the axis, fingertips `depth` below the top: the neck and cap, for a
+    bottle wider than the gripper opens."""
+    mesh = fit.mesh("object")
+    top = float(mesh.vertices[:, 2].max())
+    down = np.array([0.0, 0.0, -1.0])
+    _, zmax = _pad_extent(gripper, opening)
+    tool = np.array([0.0, 0.0, top - depth]) - zmax * down
+    return _back_off(fit, gripper, _frame(down, [0, 1, 0], tool), opening)
+
+
 def shallow_rim_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
     """Top-down on a sloped rim (bowls), fingertips 1 cm below it."""
     return rim_pose(fit, gripper, opening, depth=0.01)
@@ -170,6 +182,9 @@ GRASPS = (
     GraspSpec("cup_rim", "cup", rim_pose, 0.04),
     GraspSpec("bowl_rim", "bowl", shallow_rim_pose, 0.04),
     GraspSpec("bottle_body", "bottle", body_pose, 0.08),
+    # only where the body is too wide for the fingers: a neck grasp of a bottle that
+    # the body grasp also fits drops more often (a short cap slips)
+    GraspSpec("bottle_neck", "bottle", neck_pose, 0.05, priority=1),
     GraspSpec("box_wall", "box", wall_pose, 0.04),
 )
 
@@ -334,7 +349,12 @@ def build(
             T,
             spec.opening,
             name=spec.name,
-            metadata={"model_fingerprint": model_fingerprint(m), "made_by": "warp.build_demos"},
+            metadata={
+                "model_fingerprint": model_fingerprint(m),
+                "made_by": "warp.build_demos",
+                "priority": spec.priority,
+                "round": bool(m.metadata.get("round", False)),
+            },
         )
         check = demo.transfer(fit, gripper)
         if np.linalg.norm(check.T_world_gripper[:3, 3] - T[:3, 3]) > 0.01:

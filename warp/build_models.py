@@ -47,6 +47,10 @@ def _single_branch(params: Any) -> bool:
 # branch (measured: mugs hung 180 deg round the post in the mug-on-tree benchmark).
 # The paper's tree model is likewise learned from one-branch trees.
 TRAINING_FILTER: dict[str, Callable[[Any], bool]] = {"tree": _single_branch}
+# Solids of revolution: fitted with one scale for x and y (`FitConfig.round_xy`, from
+# the model's metadata["round"]). Bowls are round too, but their fits already hold
+# (grasps 98-100 %) and a tied scale was not measured on bowl on mug.
+ROUND = frozenset({"bottle"})
 
 
 def training_seeds(
@@ -102,6 +106,7 @@ def build_category(
     meta = dict(model.metadata)
     meta["source"] = "warp.procedural"
     meta["procedural_params"] = params
+    meta["round"] = category in ROUND
     return dataclasses.replace(model, metadata=meta)
 
 

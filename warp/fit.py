@@ -52,6 +52,10 @@ class FitConfig:
     camera: tuple[float, float, float] | np.ndarray | None = None
     init: ShapeFit | None = None
     fixed_scale: tuple[float, float, float] | np.ndarray | None = None
+    # one scale for x and y (solids of revolution): None takes the model's
+    # metadata["round"]. Free, a single view stretches the seen width and shrinks the
+    # unseen depth (bottles 8-9.5 cm across fitted 5.5-6.5 cm deep)
+    round_xy: bool | None = None
     device: str = "cpu"
     seed: int = 0
     max_tilt_deg: float = 8.0  # upright prior: tilt beyond this is penalised
@@ -114,6 +118,9 @@ class _Problem:
         self.D = self.comps.shape[0]
         self.free = None
         self.fixed_scale = None
+        self.round_xy = bool(
+            model.metadata.get("round", False) if cfg.round_xy is None else cfg.round_xy
+        )
         if cfg.fixed_scale is not None:
             self.fixed_scale = torch.as_tensor(
                 np.asarray(cfg.fixed_scale, dtype=np.float32).reshape(3), device=dev
@@ -130,8 +137,15 @@ class _Problem:
         base = self.canon if idx is None else self.canon[idx]
         comps = self.comps if idx is None else self.comps[:, idx]
         shape = base[None] + torch.einsum("bd,dkc->bkc", p.v * self.mask, comps)
-        s = self.fixed_scale[None] if self.fixed_scale is not None else p.s
-        return shape * s[:, None, :]
+        return shape * self.scales(p)[:, None, :]
+
+    def scales(self, p: _Params) -> torch.Tensor:
+        """(B,3) per-axis scales in use (fixed, or x = y for round models)."""
+        if self.fixed_scale is not None:
+            return self.fixed_scale[None].expand(p.s.shape[0], 3)
+        if self.round_xy:
+            return torch.cat([p.s[:, :1], p.s[:, :1], p.s[:, 2:]], dim=1)
+        return p.s
 
     def world_points(self, p: _Params, idx: torch.Tensor | None):
         obj = self.object_points(p, idx)
@@ -406,7 +420,7 @@ def _result(model, prob, p, cfg, paper, origin, seconds) -> ShapeFit:
         cost = float(_full_cost(prob, p, cfg, paper)[0])
         obj, world = prob.world_points(p, None)
         R = prob.rotations(p)[0].double().cpu().numpy()
-        s = (prob.fixed_scale if prob.fixed_scale is not None else p.s[0]).cpu().numpy()
+        s = prob.scales(p)[0].cpu().numpy()
     obj = obj[0].cpu().numpy().astype(np.float32)
     world = world[0].cpu().numpy().astype(np.float64) + origin
     T = np.eye(4)

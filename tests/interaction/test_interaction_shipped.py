@@ -54,19 +54,34 @@ def test_every_shipped_demo_loads_and_matches_its_model(models) -> None:
 
 
 def test_shipped_grasps_transfer_to_other_instances(models, gripper) -> None:
-    rng = np.random.default_rng(0)
+    """On 30 random instances (1 sd in every latent) of each category, the ranked
+    shipped grasps give a collision-free one nearly always, and every demo is often
+    collision-free on its own (a fallback such as the bottle's neck takes over where
+    the main one is infeasible). Seeded per category, so adding a demo leaves the
+    draws alone."""
+    import zlib
+
+    from warp.interaction import rank_grasps
+
     table = (UP, 0.0)
-    for demo in grasp_demos():
-        m = models[demo.category]
+    demos = grasp_demos()
+    for category in sorted({d.category for d in demos}):
+        mine = [d for d in demos if d.category == category]
+        rng = np.random.default_rng([0, zlib.crc32(category.encode())])
+        m = models[category]
         sd = np.sqrt(np.asarray(m.pca_variances))
-        free = 0
-        for _ in range(10):
+        best_free, free = 0, dict.fromkeys((d.name for d in mine), 0)
+        for _ in range(30):
             latent = (rng.normal(size=sd.shape) * sd).astype(np.float32)
             fit = canonical_fit(m, latent=latent)
-            g = demo.transfer(fit, gripper, table=table)
-            assert np.isfinite(g.T_world_gripper).all() and 0 <= g.width <= gripper.max_width
-            free += g.collision_free
-        assert free >= 7, f"{demo.name}: only {free}/10 transfers collision-free"
+            ranked = rank_grasps(mine, fit, gripper, table=table)
+            for g in ranked:
+                assert np.isfinite(g.T_world_gripper).all() and 0 <= g.width <= gripper.max_width
+                free[g.demo] += g.collision_free
+            best_free += ranked[0].collision_free
+        assert best_free >= 27, f"{category}: a collision-free grasp for only {best_free}/30"
+        for name, n in free.items():
+            assert n >= 12, f"{name}: only {n}/30 transfers collision-free"
 
 
 def test_shipped_placements_reproduce_themselves(models) -> None:
@@ -138,3 +153,57 @@ def shapes_pose() -> np.ndarray:
     T[:3, :3] = Rotation.from_euler("xz", [0.3, 1.1]).as_matrix()
     T[:3, 3] = (0.2, -0.1, 0.05)
     return T
+
+
+def test_bottle_too_wide_for_the_fingers_is_taken_by_the_neck(models, gripper) -> None:
+    """The fit says the body fits between the fingers; the observed points say it is
+    wider than the gripper opens (a single view undercuts widths): the body grasp is
+    infeasible and the neck grasp (priority 1, the fallback) comes first. Seen as
+    narrow as it is fitted, the body grasp (priority 0) wins."""
+    from warp.interaction import rank_grasps
+
+    fit = canonical_fit(models["bottle"])
+    demos = [d for d in grasp_demos() if d.category == "bottle"]
+    assert {d.name for d in demos} >= {"bottle_body", "bottle_neck"}
+    mesh = fit.mesh("world")
+    pts = np.asarray(mesh.sample(20000), np.float32)
+    table = (UP, 0.0)
+    narrow = rank_grasps(demos, fit, gripper, cloud=pts, table=table)
+    assert narrow[0].demo == "bottle_body" and narrow[0].collision_free
+    wide = pts.copy()
+    wide[:, :2] *= 0.088 / float(np.ptp(pts[:, 1]))  # 8.8 cm across: wider than 8 cm
+    # the points between the fingers of the body grasp now span more than the stroke
+    ranked = rank_grasps(demos, fit, gripper, cloud=wide, table=table)
+    body = next(g for g in ranked if g.demo == "bottle_body")
+    assert not body.collision_free
+    assert ranked[0].demo == "bottle_neck" and ranked[0].collision_free
+
+
+def test_observed_width_ignores_points_away_from_the_object(models, gripper) -> None:
+    from warp.interaction.grasp import gripper_geometry, observed_width
+
+    fit = canonical_fit(models["bottle"])
+    body = next(d for d in grasp_demos() if d.name == "bottle_body")
+    g = body.transfer(fit, gripper)
+    geo = gripper_geometry(gripper)
+    pts = np.asarray(fit.mesh("world").sample(20000), np.float32)
+    w = observed_width(geo, g.T_world_gripper, pts, fit.points)
+    assert abs(w - g.width) < 0.006  # the fitted body, seen all round
+    far = np.array([[0.0, 0.0, 0.0]]) + g.T_world_gripper[:3, 1] * 0.039  # a neighbour's point
+    far = far + g.T_world_gripper[:3, 3]
+    assert observed_width(geo, g.T_world_gripper, np.vstack([pts, far]), fit.points) == w
+    assert observed_width(geo, g.T_world_gripper, pts[:1], fit.points) == 0.0
+
+
+def test_observed_diameter_of_a_round_object_from_one_side(models, gripper) -> None:
+    """Half a bottle seen (the side away from the fingers' closing axis): its slice
+    still spans the full diameter, which bounds the width across the fingers."""
+    from warp.interaction.grasp import gripper_geometry, observed_diameter
+
+    fit = canonical_fit(models["bottle"])
+    body = next(d for d in grasp_demos() if d.name == "bottle_body")
+    g = body.transfer(fit, gripper)
+    pts = np.asarray(fit.mesh("world").sample(20000), np.float32)
+    seen = pts[pts[:, 0] > 0.0]  # one half, split across the closing axis (y)
+    d = observed_diameter(gripper_geometry(gripper), g.T_world_gripper, seen, fit)
+    assert abs(d - g.width) < 0.006

@@ -99,3 +99,22 @@ def test_coarse_fit_then_warm_polish(small_mug_model, mug_meshes, posed_view):
     up_err, cd = _errors(polished, posed, T)
     assert up_err < 10.0 and cd < 0.006
     assert polished.cost < 2 * full.cost
+
+
+@pytest.mark.slow
+def test_round_models_fit_one_scale_for_x_and_y(posed_view):
+    """The shipped bottle model is round (metadata): x and y scales stay equal, so a
+    single view cannot shrink the unseen depth; `round_xy=False` frees them again."""
+    from warp.model import load_model
+    from warp.procedural import make_mesh
+
+    model = load_model("bottle")
+    assert model.metadata["round"] is True and load_model("mug").metadata["round"] is False
+    bottle = make_mesh("bottle", seed=5)
+    _, _, cam, pts = posed_view(bottle, camera=(0.5, 0.1, 0.3))
+    tied = fit_shape(model, pts, FitConfig(up=(0, 0, 1), camera=cam, seed=0))
+    assert tied.scale[0] == tied.scale[1]
+    free = fit_shape(model, pts, FitConfig(up=(0, 0, 1), camera=cam, seed=0, round_xy=False))
+    assert free.scale[0] != free.scale[1]
+    width = float(np.ptp(tied.points_object[:, 0]))
+    assert abs(width - float(bottle.extents[0])) < 0.01

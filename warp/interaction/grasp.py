@@ -48,6 +48,11 @@ class GraspTransferConfig:
     # with a finger in the object; narrower when the wide-open fingers would hit the
     # object elsewhere (a mug handle pinched beside the body)
     clearance: float = 0.02
+    # the opening must exceed the needed width by at least this a side, or the grasp is
+    # infeasible. The needed width is the fitted one or, when larger, how far apart the
+    # object's observed points between the fingers lie: a single view undercuts widths,
+    # and bottles 8.0-9.9 cm across were fitted narrow enough for the Panda's 8 cm
+    min_clearance: float = 0.01
     residual_scale: float = 0.005  # score factor exp(-rms / residual_scale)
     cloud_tolerance: int = 3  # observed points allowed inside the open gripper (noise)
     table_tolerance: float = 0.003  # gripper may dip this far below the table plane
@@ -72,6 +77,8 @@ class GripperGeometry:
     vertices: np.ndarray  # (V, 3) float64 at max_width
     faces: np.ndarray  # (F, 3) int64
     motion: np.ndarray | None  # (V, 3) d vertex / d width
+    pad_x: tuple[float, float] = (-0.01, 0.01)  # finger contact faces' extent along x
+    pad_z: tuple[float, float] = (0.0, 0.02)  # ... and along the approach
 
     def mesh_arrays(self, width: float) -> tuple[np.ndarray, np.ndarray]:
         """(vertices, faces) of palm + fingers opened to `width`, gripper frame."""
@@ -102,6 +109,7 @@ def gripper_geometry(gripper: Any) -> GripperGeometry:
         check = np.asarray(gripper.meshes(0.0).vertices, dtype=np.float64)
         if check.shape != v0.shape or np.abs(v0 - w0 * motion - check).max() > 1e-6:
             motion = None  # not linear in the width
+    pads = np.asarray(gripper.finger_inner_points(w0, 200), dtype=np.float64)
     return GripperGeometry(
         gripper=gripper,
         name=str(getattr(gripper, "name", "gripper")),
@@ -109,7 +117,77 @@ def gripper_geometry(gripper: Any) -> GripperGeometry:
         vertices=v0,
         faces=np.asarray(m0.faces, dtype=np.int64),
         motion=motion,
+        pad_x=(float(pads[:, 0].min()), float(pads[:, 0].max())),
+        pad_z=(float(pads[:, 2].min()), float(pads[:, 2].max())),
     )
+
+
+def observed_diameter(
+    geometry: GripperGeometry,
+    T_world_gripper: np.ndarray,
+    cloud: np.ndarray,
+    fit: ShapeFit,
+    near: float = 0.005,
+) -> float:
+    """For a round object (a solid of revolution about its object z): the widest chord
+    of the object's observed points at the heights the finger pads span, across the
+    axis. Any view sees a round slice's full width from one silhouette edge to the
+    other, so this bounds its width along the closing axis from below, wherever the
+    camera was. 0 when too little is seen."""
+    corners = np.array(
+        [
+            [x, y, z]
+            for x in geometry.pad_x
+            for y in (-0.5 * geometry.max_width, 0.5 * geometry.max_width)
+            for z in geometry.pad_z
+        ]
+    )
+    T_o_w = inverse(np.asarray(fit.T_world_object, dtype=np.float64))
+    band = transform_points(T_o_w @ T_world_gripper, corners)[:, 2]
+    c = transform_points(T_o_w, np.asarray(cloud, dtype=np.float64))
+    c = c[(c[:, 2] >= band.min()) & (c[:, 2] <= band.max())]
+    if len(c) < 2:
+        return 0.0
+    o = np.asarray(fit.points_object, dtype=np.float64)
+    o = o[(o[:, 2] >= band.min() - near) & (o[:, 2] <= band.max() + near)]
+    if len(o) == 0:
+        return 0.0
+    d, _ = cKDTree(o).query(c, distance_upper_bound=near)
+    xy = c[np.isfinite(d), :2]
+    if len(xy) < 2:
+        return 0.0
+    xy = xy[np.linspace(0, len(xy) - 1, min(len(xy), 400)).astype(int)]
+    diff = xy[:, None, :] - xy[None, :, :]
+    return float(np.sqrt(np.einsum("ijk,ijk->ij", diff, diff).max()))
+
+
+def observed_width(
+    geometry: GripperGeometry,
+    T_world_gripper: np.ndarray,
+    cloud: np.ndarray,
+    object_points: np.ndarray,
+    near: float = 0.005,
+) -> float:
+    """How far apart (along the closing axis) the observed points between the finger
+    pads lie, counting only points within `near` of the fitted object (so neighbours'
+    points do not count): a lower bound on the width the fingers must open to. 0 when
+    none are seen there."""
+    lo = np.array([geometry.pad_x[0], -0.5 * geometry.max_width - near, geometry.pad_z[0]])
+    hi = np.array([geometry.pad_x[1], 0.5 * geometry.max_width + near, geometry.pad_z[1]])
+    T_g_w = inverse(T_world_gripper)
+    c = transform_points(T_g_w, np.asarray(cloud, dtype=np.float64))
+    c = c[np.all((c >= lo) & (c <= hi), axis=1)]
+    if len(c) < 2:
+        return 0.0
+    o = transform_points(T_g_w, np.asarray(object_points, dtype=np.float64))
+    o = o[np.all((o >= lo - near) & (o <= hi + near), axis=1)]
+    if len(o) == 0:
+        return 0.0
+    d, _ = cKDTree(o).query(c, distance_upper_bound=near)
+    c = c[np.isfinite(d)]
+    if len(c) < 2:
+        return 0.0
+    return float(c[:, 1].max() - c[:, 1].min())
 
 
 def close_fingers(
@@ -304,7 +382,16 @@ class GraspDemo:
         y_right = float(now_g[self.side == -1, 1].min())
         width = max(y_left - y_right, 0.0)
         T = T @ translation(0.0, 0.5 * (y_left + y_right), 0.0)  # centre between the fingers
-        feasible = width + 1e-4 <= gripper.max_width
+        geo = gripper_geometry(gripper)
+        needed = width
+        if cloud is not None and len(cloud):
+            seen = (
+                observed_diameter(geo, T, cloud, fit)
+                if self.metadata.get("round")
+                else observed_width(geo, T, cloud, fit.points)
+            )
+            needed = max(width, seen)
+        feasible = needed + 2.0 * config.min_clearance <= gripper.max_width + 1e-9
         for c in (config.clearance, config.clearance / 2, config.clearance / 4):
             open_width = float(min(gripper.max_width, width + 2.0 * c))
             collide_obj, collide_cloud, collide_table = _collisions(
@@ -445,7 +532,9 @@ def rank_grasps(
     table: tuple[np.ndarray, float] | None = None,
     config: GraspTransferConfig = GraspTransferConfig(),
 ) -> list[Grasp]:
-    """Transfer every demo of the fit's category; best first (collision-free, then score).
+    """Transfer every demo of the fit's category; best first: collision-free, then the
+    demo's `metadata["priority"]` (lower first, default 0; a fallback grasp such as a
+    bottle's neck has 1), then score.
 
     Demos that cannot be transferred (another model's indices) are skipped.
     """
@@ -458,5 +547,6 @@ def rank_grasps(
             out.append(demo.transfer(fit, geo, cloud=cloud, up=up, table=table, config=config))
         except WarpError:
             continue
-    out.sort(key=lambda g: (not g.collision_free, -g.score))
+    priority = {d.name: int(d.metadata.get("priority", 0)) for d in demos}
+    out.sort(key=lambda g: (not g.collision_free, priority.get(g.demo, 0), -g.score))
     return out
