@@ -81,3 +81,34 @@ def test_rim_grasp_on_mug_holds_and_beside_it_drops(mug, top_down, grasp_config)
     miss = check_grasp(mug, T_mug, panda(), T_off, p.wall, grasp_config)
     assert not miss.success
     assert miss.reason == "dropped"
+
+
+def _tippy_bottle():
+    """A 4 cm x 18 cm cylinder on a 1 cm wide, 1.5 cm tall foot, posed 12 degrees off
+    vertical (top away from +x): alone on the table it falls over in 0.4 s."""
+    import trimesh
+
+    body = trimesh.creation.cylinder(radius=0.02, height=0.18, sections=32)
+    body.apply_translation([0, 0, 0.09 + 0.015])
+    foot = trimesh.creation.cylinder(radius=0.005, height=0.016, sections=16)
+    foot.apply_translation([0, 0, 0.008])
+    mesh = trimesh.util.concatenate([body, foot])
+    T = trimesh.transformations.rotation_matrix(np.radians(-12.0), [0, 1, 0])
+    T[2, 3] = -float((mesh.vertices @ T[:3, :3].T)[:, 2].min())  # resting on z = 0
+    return mesh, T
+
+
+def test_object_held_until_the_fingers_close(grasp_config):
+    """A good side grasp of an object that cannot stand: held where it stands until
+    the fingers close, it is judged on the grasp; unheld it tips over first."""
+    import dataclasses
+
+    bottle, T_obj = _tippy_bottle()
+    T = np.eye(4)
+    T[:3, :3] = np.column_stack([[0, 0, 1.0], [0, 1.0, 0], [-1.0, 0, 0]])  # approach -x
+    T[:3, 3] = T_obj[:3, :3] @ [0.0, 0.0, 0.08] + T_obj[:3, 3]  # on the axis, 8 cm up
+    held = check_grasp(bottle, T_obj, panda(), T, 0.04, grasp_config, opening=0.07)
+    assert held.success, held
+    loose = dataclasses.replace(grasp_config, hold_force=0.0)
+    out = check_grasp(bottle, T_obj, panda(), T, 0.04, loose, opening=0.07)
+    assert not out.success and out.rise < 0.0

@@ -49,6 +49,13 @@ class GraspCheckConfig:
     hold_s: float = 0.5
     arm_force: float = 800.0  # N, constraint holding the palm on its trajectory
     contact_tolerance: float = 0.003  # m
+    # The object is held where it stands (a fixed constraint of at most this force, N)
+    # until the fingers have closed, then let go for the lift: a mesh that cannot stand
+    # on its own (a ShapeNet bottle resting on a 1 mm bump under a 2 cm base tips over
+    # in 0.5 s untouched) is judged on the grasp, not on falling over before it. Small
+    # next to the fingers' 40 N, so a finger that hits the object still shoves it.
+    # 0 = off.
+    hold_force: float = 5.0
 
 
 @dataclass(frozen=True)
@@ -221,6 +228,21 @@ def check_grasp(
         def com_z() -> float:
             return float((w.object_pose(obj) @ np.append(obj.com, 1.0))[2])
 
+        hold = None
+        if config.hold_force > 0:
+            pos0, quat0 = c.getBasePositionAndOrientation(obj.id)
+            hold = c.createConstraint(
+                obj.id,
+                -1,
+                -1,
+                -1,
+                pybullet.JOINT_FIXED,
+                [0, 0, 0],
+                [0, 0, 0],
+                pos0,
+                childFrameOrientation=quat0,
+            )
+            c.changeConstraint(hold, maxForce=config.hold_force)
         w.step(w.steps_for(config.settle_s))
         z_start = com_z()
         for j in (0, 1):
@@ -233,6 +255,8 @@ def check_grasp(
                 maxVelocity=config.finger_speed,
             )
         w.step(w.steps_for(config.close_s))
+        if hold is not None:
+            c.removeConstraint(hold)
 
         def move(T: np.ndarray) -> None:
             pos, quat = pose_to_bullet(T)
