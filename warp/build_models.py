@@ -48,9 +48,9 @@ def _single_branch(params: Any) -> bool:
 # The paper's tree model is likewise learned from one-branch trees.
 TRAINING_FILTER: dict[str, Callable[[Any], bool]] = {"tree": _single_branch}
 # Solids of revolution: fitted with one scale for x and y (`FitConfig.round_xy`, from
-# the model's metadata["round"]). Bowls are round too, but their fits already hold
-# (grasps 98-100 %) and a tied scale was not measured on bowl on mug.
-ROUND = frozenset({"bottle"})
+# the model's metadata["round"]). Bowl on mug from an arbitrary start: 79 -> 85 %
+# over 100 trials (seeds 1 and 2) with the tied scale.
+ROUND = frozenset({"bottle", "bowl"})
 
 
 def training_seeds(

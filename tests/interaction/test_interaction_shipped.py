@@ -207,3 +207,23 @@ def test_observed_diameter_of_a_round_object_from_one_side(models, gripper) -> N
     seen = pts[pts[:, 0] > 0.0]  # one half, split across the closing axis (y)
     d = observed_diameter(gripper_geometry(gripper), g.T_world_gripper, seen, fit)
     assert abs(d - g.width) < 0.006
+
+
+def test_round_width_bound_only_for_grasps_around_the_axis(models, gripper) -> None:
+    """A bottle's body grasp holds a whole round slice, a bowl's rim grasp pinches a
+    wall: only the first takes the slice's diameter as the width across the fingers,
+    so a bowl seen all round still gets its rim grasp."""
+    from warp.interaction import rank_grasps
+    from warp.interaction.grasp import _encloses_axis, gripper_geometry
+
+    geo = gripper_geometry(gripper)
+    for name, category, around in (("bottle_body", "bottle", True), ("bowl_rim", "bowl", False)):
+        fit = canonical_fit(models[category])
+        demo = next(d for d in grasp_demos() if d.name == name)
+        assert demo.metadata["round"] is True
+        g = demo.transfer(fit, gripper)
+        assert _encloses_axis(geo, g.T_world_gripper, fit, g.width) is around
+    bowl = canonical_fit(models["bowl"])
+    pts = np.asarray(bowl.mesh("world").sample(20000), np.float32)
+    ranked = rank_grasps(grasp_demos(), bowl, gripper, cloud=pts, table=(UP, 0.0))
+    assert ranked[0].demo == "bowl_rim" and ranked[0].collision_free

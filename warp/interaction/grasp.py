@@ -161,6 +161,21 @@ def observed_diameter(
     return float(np.sqrt(np.einsum("ijk,ijk->ij", diff, diff).max()))
 
 
+def _encloses_axis(geometry: GripperGeometry, T_world_gripper, fit: ShapeFit, width: float) -> bool:
+    """Whether the fit's axis (object z) passes between the closed finger pads: the
+    grasp holds a whole round slice (a bottle's body or neck), not a pinch of a wall
+    (a bowl's rim), so the slice's diameter is the width across the fingers."""
+    T_g_o = inverse(T_world_gripper) @ np.asarray(fit.T_world_object, dtype=np.float64)
+    o, d = T_g_o[:3, 3], T_g_o[:3, 2]
+    # the axis point nearest the tool point, in the gripper frame
+    p = o - (o @ d) * d
+    return bool(
+        abs(p[1]) < 0.5 * width
+        and geometry.pad_x[0] - 0.01 <= p[0] <= geometry.pad_x[1] + 0.01
+        and geometry.pad_z[0] - 0.01 <= p[2] <= geometry.pad_z[1] + 0.01
+    )
+
+
 def observed_width(
     geometry: GripperGeometry,
     T_world_gripper: np.ndarray,
@@ -387,7 +402,7 @@ class GraspDemo:
         if cloud is not None and len(cloud):
             seen = (
                 observed_diameter(geo, T, cloud, fit)
-                if self.metadata.get("round")
+                if self.metadata.get("round") and _encloses_axis(geo, T, fit, width)
                 else observed_width(geo, T, cloud, fit.points)
             )
             needed = max(width, seen)
