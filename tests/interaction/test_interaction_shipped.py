@@ -205,8 +205,14 @@ def test_observed_diameter_of_a_round_object_from_one_side(models, gripper) -> N
     g = body.transfer(fit, gripper)
     pts = np.asarray(fit.mesh("world").sample(20000), np.float32)
     seen = pts[pts[:, 0] > 0.0]  # one half, split across the closing axis (y)
-    d = observed_diameter(gripper_geometry(gripper), g.T_world_gripper, seen, fit)
+    geo = gripper_geometry(gripper)
+    d = observed_diameter(geo, g.T_world_gripper, seen, fit)
     assert abs(d - g.width) < 0.006
+    # a neighbour's points at the pads' height, 2 radii from the axis, do not count
+    z = float(np.median(seen[np.abs(seen[:, 2] - g.T_world_gripper[2, 3]) < 0.005, 2]))
+    neighbour = np.array([[2.0 * g.width, 0.0, z], [0.0, -2.0 * g.width, z]], np.float32)
+    assert observed_diameter(geo, g.T_world_gripper, np.vstack([seen, neighbour]), fit) == d
+    assert observed_diameter(geo, g.T_world_gripper, seen[:2], fit) == 0.0
 
 
 def test_round_width_bound_only_for_grasps_around_the_axis(models, gripper) -> None:

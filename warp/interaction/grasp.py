@@ -144,19 +144,26 @@ def observed_diameter(
     )
     T_o_w = inverse(np.asarray(fit.T_world_object, dtype=np.float64))
     band = transform_points(T_o_w @ T_world_gripper, corners)[:, 2]
-    c = transform_points(T_o_w, np.asarray(cloud, dtype=np.float64))
-    c = c[(c[:, 2] >= band.min()) & (c[:, 2] <= band.max())]
-    if len(c) < 2:
-        return 0.0
+    lo, hi = band.min(), band.max()
     o = np.asarray(fit.points_object, dtype=np.float64)
-    o = o[(o[:, 2] >= band.min() - near) & (o[:, 2] <= band.max() + near)]
+    o = o[(o[:, 2] >= lo - near) & (o[:, 2] <= hi + near)]
     if len(o) == 0:
         return 0.0
-    d, _ = cKDTree(o).query(c, distance_upper_bound=near)
-    xy = c[np.isfinite(d), :2]
-    if len(xy) < 2:
+    centre = 0.5 * (o[:, :2].min(axis=0) + o[:, :2].max(axis=0))
+    # the object's own points: within 1.5x the fitted slice radius of its axis (a
+    # single view undercuts the radius; neighbours' points lie farther out)
+    reach = 1.5 * float(np.linalg.norm(o[:, :2] - centre, axis=1).max()) + near
+    c = transform_points(T_o_w, np.asarray(cloud, dtype=np.float64))
+    c = c[(c[:, 2] >= lo) & (c[:, 2] <= hi)]
+    xy = c[np.linalg.norm(c[:, :2] - centre, axis=1) <= reach, :2]
+    if len(xy) < 3:
         return 0.0
-    xy = xy[np.linspace(0, len(xy) - 1, min(len(xy), 400)).astype(int)]
+    from scipy.spatial import ConvexHull, QhullError
+
+    try:  # the widest chord joins two hull vertices
+        xy = xy[ConvexHull(xy).vertices]
+    except QhullError:  # collinear: the chord is the bounding box's diagonal
+        return float(np.linalg.norm(np.ptp(xy, axis=0)))
     diff = xy[:, None, :] - xy[None, :, :]
     return float(np.sqrt(np.einsum("ijk,ijk->ij", diff, diff).max()))
 
