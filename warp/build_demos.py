@@ -178,7 +178,9 @@ def wall_pose(fit: Any, gripper: Any, opening: float) -> np.ndarray:
 
 GRASPS = (
     GraspSpec("mug_rim", "mug", rim_pose, 0.04),
-    GraspSpec("mug_handle", "mug", handle_pose, 0.05),
+    # a fallback for when the rim grasp collides: in the physics benchmark (100 trials,
+    # seed 3) the handle grasp, ranked first on 5 mugs, dropped all 5; the rim held 95/95
+    GraspSpec("mug_handle", "mug", handle_pose, 0.05, priority=1),
     GraspSpec("cup_rim", "cup", rim_pose, 0.04),
     GraspSpec("bowl_rim", "bowl", shallow_rim_pose, 0.04),
     GraspSpec("bottle_body", "bottle", body_pose, 0.08),

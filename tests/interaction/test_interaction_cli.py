@@ -110,7 +110,9 @@ def test_process_writes_grasps_to_all_three_sinks(tmp_path, capsys) -> None:
 
     from pipeline.sinks.annotations import read_annotations
     from pipeline.sinks.mcap_readback import read_mcap_messages
+    from warp.interaction import grasp_demos
 
+    priority = {d.name: int(d.metadata.get("priority", 0)) for d in grasp_demos()}
     frames = read_annotations(ann)
     objs = [o for f in frames for o in f["objects"] if o["status"] == "ok"]
     with_grasps = [o for o in objs if o["grasps"]]
@@ -119,7 +121,8 @@ def test_process_writes_grasps_to_all_three_sinks(tmp_path, capsys) -> None:
         g = o["grasps"][0]
         assert set(g) >= {"pose", "width", "score", "demo", "collision_free"}
         assert np.asarray(g["pose"]).shape == (4, 4)
-        keys = [(not x["collision_free"], -x["score"]) for x in o["grasps"]]
+        # best first: collision-free, then the demo's priority (fallbacks later), score
+        keys = [(not x["collision_free"], priority[x["demo"]], -x["score"]) for x in o["grasps"]]
         assert keys == sorted(keys), "grasps not best first"
 
     topics = {t for t, _, _ in read_mcap_messages(mcap)}
