@@ -417,7 +417,7 @@ class GraspDemo:
         for c in (config.clearance, config.clearance / 2, config.clearance / 4):
             open_width = float(min(gripper.max_width, width + 2.0 * c))
             collide_obj, collide_cloud, collide_table = _collisions(
-                gripper, open_width, T, fit.points, cloud, table, config
+                geo, open_width, T, fit.points, cloud, table, config
             )
             if not (collide_obj or collide_cloud or collide_table):
                 break

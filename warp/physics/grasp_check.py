@@ -163,19 +163,19 @@ def _add_gripper(w: World, geo: GripperBodyGeometry, T_world_gripper: np.ndarray
     c.setCollisionFilterPair(body, body, 0, 1, 0)
     for j in (0, 1):
         c.setCollisionFilterPair(body, body, -1, j, 0)
-    arm = c.createConstraint(
-        body,
-        -1,
-        -1,
-        -1,
-        pybullet.JOINT_FIXED,
-        [0, 0, 0],
-        [0, 0, 0],
-        pos,
+    return body, _pin(c, body, pos, quat, cfg.arm_force)
+
+
+def _pin(c, body: int, pos, quat, max_force: float) -> int:
+    """A fixed constraint holding `body` at world pose (pos, quat) with at most `max_force`."""
+    import pybullet
+
+    pin = c.createConstraint(
+        body, -1, -1, -1, pybullet.JOINT_FIXED, [0, 0, 0], [0, 0, 0], pos,
         childFrameOrientation=quat,
-    )
-    c.changeConstraint(arm, maxForce=cfg.arm_force)
-    return body, arm
+    )  # fmt: skip
+    c.changeConstraint(pin, maxForce=max_force)
+    return pin
 
 
 def check_grasp(
@@ -231,18 +231,7 @@ def check_grasp(
         hold = None
         if config.hold_force > 0:
             pos0, quat0 = c.getBasePositionAndOrientation(obj.id)
-            hold = c.createConstraint(
-                obj.id,
-                -1,
-                -1,
-                -1,
-                pybullet.JOINT_FIXED,
-                [0, 0, 0],
-                [0, 0, 0],
-                pos0,
-                childFrameOrientation=quat0,
-            )
-            c.changeConstraint(hold, maxForce=config.hold_force)
+            hold = _pin(c, obj.id, pos0, quat0, config.hold_force)
         w.step(w.steps_for(config.settle_s))
         z_start = com_z()
         for j in (0, 1):
