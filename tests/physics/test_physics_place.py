@@ -128,3 +128,37 @@ def test_hang_rule_judges_where_the_mug_rests(mug, tree, hang_pose, place_config
     assert not strict.success and strict.reason == "dropped"
     loose = check_placement(mug, on_foot, tree_mesh, np.eye(4), place_config)
     assert loose.success  # the default rule only looks at how far it fell
+
+
+def test_watertight_parent_penetration_is_exact(place_config):
+    """A cube sunk a known depth into a watertight block reads that depth (no hull
+    inflation), and the reading decides the refusal at the threshold."""
+    import trimesh
+
+    block = trimesh.creation.box((0.1, 0.1, 0.1))
+    block.apply_translation([0.0, 0.0, 0.05])  # resting on the table
+    cube = trimesh.creation.box((0.04, 0.04, 0.04))
+    cube.apply_translation([0.0, 0.0, 0.02])  # object frame: resting on z = 0
+    assert block.is_watertight
+    for depth in (0.003, 0.008):
+        T = np.eye(4)
+        T[2, 3] = 0.1 - depth
+        out = check_placement(cube, T, block, np.eye(4), place_config)
+        assert abs(out.penetration - depth) < 0.0005, (depth, out.penetration)
+        assert (out.reason == "penetration") == (depth > place_config.max_penetration)
+
+
+@pytest.mark.slow
+def test_child_passes_through_table_when_its_collisions_are_off(mug, tree, hang_pose, place_config):
+    """R-NDF's setting: a mug released in mid-air sinks through the table and is judged
+    fallen; the hung mug still hangs."""
+    import dataclasses
+
+    cfg = dataclasses.replace(place_config, child_table_collision=False)
+    tree_mesh, start, d, _ = tree
+    hung = check_placement(mug, hang_pose(mug, start, d), tree_mesh, np.eye(4), cfg)
+    assert hung.success, hung
+    T = hang_pose(mug, start, d, shift=(0.0, 0.25, 0.0))
+    out = check_placement(mug, T, tree_mesh, np.eye(4), cfg)
+    assert out.reason == "fell to table"
+    assert out.T_world_child_final[2, 3] < -0.05  # below the table top

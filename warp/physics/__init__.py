@@ -9,7 +9,12 @@ split into convex hulls with pybullet's V-HACD, cached on disk by mesh hash. Nee
 
 from warp.physics.convex import ConvexParts, VhacdConfig, convex_decomposition
 from warp.physics.grasp_check import GraspCheckConfig, GraspOutcome, check_grasp
-from warp.physics.place_check import PlaceCheckConfig, PlaceOutcome, check_placement
+from warp.physics.place_check import (
+    PlaceCheckConfig,
+    PlaceOutcome,
+    check_placement,
+    rndf_settings,
+)
 from warp.physics.world import World, WorldConfig
 
 __all__ = [
@@ -24,4 +29,5 @@ __all__ = [
     "check_grasp",
     "check_placement",
     "convex_decomposition",
+    "rndf_settings",
 ]

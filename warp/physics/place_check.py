@@ -3,8 +3,8 @@
 The parent (tree, mug, container) is fixed at its pose on the table (as its exact
 triangle mesh, see `WorldConfig.exact_static`); the child (V-HACD hulls) is put at the
 predicted pose and released. It fails at once if it starts interpenetrating the
-parent or the table by more than `max_penetration` (measured with pybullet closest
-points before any step, so a prediction cannot "succeed" by being pushed out of a
+parent or the table by more than `max_penetration` (measured before any step: exactly
+for a watertight parent, else with pybullet closest points, so a prediction cannot "succeed" by being pushed out of a
 collision); otherwise the world runs for `settle_s` seconds and the placement succeeds
 when the child touches the parent, does not touch the table, and has not "dropped":
 fallen more than `max_drop`, or (with `min_support_height`) come to rest touching the
@@ -13,7 +13,7 @@ parent only low down, as a mug that slid off a branch onto the tree's foot does.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import trimesh
@@ -35,6 +35,32 @@ class PlaceCheckConfig:
     # For hanging, where swinging into the hang drops a mug's centre by up to ~10 cm.
     min_support_height: float | None = None
     contact_tolerance: float = 0.002  # m
+    # A watertight parent's initial penetration is measured on the exact meshes (child
+    # surface samples against the parent's triangles): read through V-HACD hulls it came
+    # out ~3 mm deep on mugs hung with 4 mm of true overlap on the trees. Other parents
+    # (ShapeNet soups, open boxes) keep the hull readings.
+    penetration_samples: int = 20000
+    # False: the child passes through the table while it settles (R-NDF's evaluation,
+    # whose numbers the paper reports, turns child-table collisions off), and "fell to
+    # table" then means it ended below the table top, off the parent.
+    child_table_collision: bool = True
+    # (linear, angular) damping of the child; None = Bullet's light default (0.04). The
+    # R-NDF benchmark, whose numbers the paper reports, releases its children with 5, 5.
+    child_damping: tuple[float, float] | None = None
+
+
+def rndf_settings(config: PlaceCheckConfig = PlaceCheckConfig()) -> PlaceCheckConfig:
+    """`config` with the physics of the R-NDF evaluation, whose numbers the paper's
+    Table 1 reports: a 10 g child, friction 0.5, linear and angular damping 5, and no
+    child-table collisions while it settles (so a mug hung low enough to reach the table
+    still hangs, and one that comes off sinks through and is judged fallen)."""
+    return replace(
+        config,
+        child_mass=0.01,
+        friction=0.5,
+        child_damping=(5.0, 5.0),
+        child_table_collision=False,
+    )
 
 
 @dataclass(frozen=True)
@@ -50,10 +76,43 @@ class PlaceOutcome:
     T_world_child_final: np.ndarray  # (4, 4) pose after settling
 
 
+def _exact_penetration(
+    child_mesh: trimesh.Trimesh,
+    T_child: np.ndarray,
+    parent_mesh: trimesh.Trimesh,
+    T_parent: np.ndarray,
+    samples: int,
+    seed: int = 0,
+) -> float:
+    """How deep the child's surface reaches into a watertight parent, metres: the
+    deepest of the child's vertices and `samples` surface points, by signed distance to
+    the exact parent triangles (open3d; inside by ray parity, which a closed mesh makes
+    exact). No hull is involved, so nothing reads V-HACD inflation as depth."""
+    import open3d as o3d
+
+    pts, _ = trimesh.sample.sample_surface(child_mesh, samples, seed=seed)
+    pts = np.vstack([pts, np.asarray(child_mesh.vertices)])
+    # into the parent's frame: one transform of the query points, none of the mesh
+    T = np.linalg.inv(np.asarray(T_parent, dtype=np.float64)) @ np.asarray(T_child)
+    q = pts @ T[:3, :3].T + T[:3, 3]
+    lo, hi = parent_mesh.bounds
+    q = q[np.all((q >= lo) & (q <= hi), axis=1)]
+    if len(q) == 0:
+        return 0.0
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(parent_mesh.vertices, dtype=np.float32)),
+        o3d.core.Tensor(np.asarray(parent_mesh.faces, dtype=np.uint32)),
+    )
+    sd = scene.compute_signed_distance(o3d.core.Tensor(q.astype(np.float32))).numpy()
+    return max(0.0, -float(sd.min()))
+
+
 def _penetration(
     w: World, child_mesh, T_child, child_id, parent_mesh, T_parent, parent_id
 ) -> float:
-    """Child/parent interpenetration before release, from pybullet closest points.
+    """Child/parent interpenetration before release, from pybullet closest points
+    (for a parent that is not watertight, so has no inside to measure exactly).
 
     Measured twice, each time exact on one side: child hulls against the exact parent,
     and the exact child (a probe, removed again) against the parent's hulls. V-HACD
@@ -111,16 +170,25 @@ def check_placement(
         table = w.add_table()
         parent = w.add_mesh(parent_mesh, T_world_parent, mass=0.0, friction=config.friction)
         child = w.add_mesh(
-            child_mesh, T_world_child, mass=config.child_mass, friction=config.friction
+            child_mesh,
+            T_world_child,
+            mass=config.child_mass,
+            friction=config.friction,
+            damping=config.child_damping,
         )
-        pen = max(
-            _penetration(
+        if parent_mesh.is_watertight:
+            pen_parent = _exact_penetration(
+                child_mesh, T_world_child, parent_mesh, T_world_parent, config.penetration_samples
+            )
+        else:
+            pen_parent = _penetration(
                 w, child_mesh, T_world_child, child.id, parent_mesh, T_world_parent, parent.id
-            ),
-            _table_penetration(child_mesh, T_world_child),
-        )
+            )
+        pen = max(pen_parent, _table_penetration(child_mesh, T_world_child))
         if pen > config.max_penetration:
             return PlaceOutcome(False, "penetration", pen, 0.0, True, False, T_world_child)
+        if not config.child_table_collision:
+            w.client.setCollisionFilterPair(child.id, table, -1, -1, 0)
         z0 = (T_world_child @ np.append(child.com, 1.0))[2]
         w.step(w.steps_for(config.settle_s))
         T_end = w.object_pose(child)
@@ -132,10 +200,15 @@ def check_placement(
             z = max(p[6][2] for p in contacts)  # highest contact point on the parent
             lo, hi = _z_range(parent_mesh, T_world_parent)
             low = bool(z < lo + config.min_support_height * (hi - lo))
-        table_pts = w.client.getClosestPoints(child.id, table, config.contact_tolerance)
-        on_table = _outside_footprint(
-            np.asarray([p[6][:2] for p in table_pts]).reshape(-1, 2), parent_mesh, T_world_parent
-        )
+        if config.child_table_collision:
+            table_pts = w.client.getClosestPoints(child.id, table, config.contact_tolerance)
+            on_table = _outside_footprint(
+                np.asarray([p[6][:2] for p in table_pts]).reshape(-1, 2),
+                parent_mesh,
+                T_world_parent,
+            )
+        else:  # sunk through the table top, and not held by the parent
+            on_table = _table_penetration(child_mesh, T_end) > 0.0 and not on_parent
     if on_table:
         reason = "fell to table"
     elif low or (config.max_drop is not None and drop > config.max_drop):

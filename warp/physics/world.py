@@ -108,9 +108,11 @@ class World:
         mass: float,
         friction: float = 0.8,
         exact: bool | None = None,
+        damping: tuple[float, float] | None = None,
     ) -> Body:
         """A mesh body as a compound of V-HACD hulls; `mass` 0 makes it static, and a
-        static body is its exact triangle mesh when `exact` (default `exact_static`)."""
+        static body is its exact triangle mesh when `exact` (default `exact_static`).
+        `damping` is (linear, angular) velocity damping (None: Bullet's 0.04, 0.04)."""
         import pybullet
 
         c = self.client
@@ -147,6 +149,8 @@ class World:
         c.changeDynamics(
             body, -1, lateralFriction=friction, rollingFriction=1e-4, spinningFriction=1e-4
         )
+        if damping is not None:
+            c.changeDynamics(body, -1, linearDamping=damping[0], angularDamping=damping[1])
         return Body(id=body, com=com)
 
     def object_pose(self, body: Body) -> np.ndarray:
