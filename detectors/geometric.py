@@ -420,6 +420,7 @@ class GeometricDetector:
             camera=np.asarray(camera, dtype=np.float64),
             device=self.config.device,
             seed=seed,
+            wide_search=False,  # labelling within the frame budget (~0.25 s a fit more)
         )
         # With several candidates, compare coarse fits and polish only the winner
         # (warm start): the fine stage is most of a fit's time.

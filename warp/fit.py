@@ -66,6 +66,10 @@ class FitConfig:
     # models on one cloud (labelling): rank the coarse fits by cost, then warm-start
     # (`init=`) only the winner, instead of polishing every candidate.
     polish: bool = True
+    # Default preset, models that are not round: carry more restarts to the fine stages,
+    # which a mug's handle yaw needs (see `_fit_default`); False keeps the cheaper search
+    # (the geometric detector's labelling fits, which must stay within the frame budget).
+    wide_search: bool = True
 
 
 @dataclass
@@ -378,13 +382,26 @@ def _fit_paper(prob, R0, cfg, upright, gen) -> _Params:
 def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     """Successive halving over restarts with coarse-to-fine samples; early stop at the end."""
     p = _init_params(prob, R0, cfg, upright, cfg.init)
+    # round (yaw-symmetric) models and coarse fits, which only rank models, search narrow
+    wide = cfg.wide_search and cfg.polish and not prob.round_xy
     if cfg.init is not None:
         schedule = [(40, 1000, 1000, 1)]
-    elif upright:
+    elif upright and not wide:  # few yaws need a full polish
         schedule = [(20, 200, 200, 4), (25, 500, 500, 1), (80, 1000, 1500, 1)]
-    else:
+    elif upright:
+        # An asymmetric shape's yaw (a mug's handle) rests on a few per cent of the
+        # points, so the best yaw after 45 coarse steps is often not the best polished
+        # one: polishing 4 of the 16 yaw starts instead of 1 cut wrong mug yaws (> 30 deg)
+        # on single views from 14 to 1 in 50 (physics benchmark draws), 0.37 -> 0.60 s.
+        schedule = [(20, 200, 200, 10), (25, 500, 500, 4), (80, 1000, 1500, 1)]
+    elif not wide:
         schedule = [(20, 150, 150, 16), (20, 300, 300, 4), (25, 500, 500, 1), (40, 1000, 1000, 1)]
+    else:
+        # the same for SE(3) starts: keeping 24 / 8 / 3 instead of 16 / 4 / 1 cut wrong
+        # mug handle or axis directions (> 30 deg) from 15 to 6 in 50, 0.62 -> 0.82 s
+        schedule = [(20, 150, 150, 24), (20, 300, 300, 8), (25, 500, 500, 3), (40, 1000, 1000, 1)]
     lrs = [2e-2, 1e-2, 5e-3, 3e-3] if cfg.init is None else [5e-3]
+    start = p.select(torch.arange(p.v.shape[0], device=prob.dev)) if cfg.init is not None else None
     if not cfg.polish and cfg.init is None:
         schedule = schedule[:-1]
     for (steps, n_model, n_obs, keep), lr in zip(schedule, lrs, strict=False):
@@ -410,6 +427,12 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     if p.v.shape[0] > 1:
         c = _full_cost(prob, p, cfg, False)
         p = p.select(torch.argsort(c)[:1])
+    # a warm start never ends worse than it began (Adam on point subsamples can drift a
+    # converged fit up by a few per cent of its full cost)
+    if start is not None and float(_full_cost(prob, start, cfg, False)[0]) < float(
+        _full_cost(prob, p, cfg, False)[0]
+    ):
+        p = start
     return p
 
 

@@ -23,11 +23,13 @@ def test_mug_seen_from_one_side_upright_with_camera(small_mug_model, mug_meshes,
     assert up_err < 10.0
     assert cd < 0.006  # two-sided Chamfer, completed cloud vs the whole true surface
     assert 0.0 < fit.confidence <= 1.0
-    # A cloud that is not a mug (a flat 20 cm plate of points) gets a lower confidence.
+    # A cloud that is not a mug (a flat 20 cm plate of points) gets a lower confidence
+    # than the mug's cloud under the same settings (no camera: the plate has none).
     rng = np.random.default_rng(0)
     plate = np.c_[rng.uniform(-0.1, 0.1, (1500, 2)), rng.normal(0, 0.001, 1500)] + T[:3, 3]
     junk = fit_shape(small_mug_model, plate, FitConfig(up=(0, 0, 1), seed=0))
-    assert junk.confidence < fit.confidence
+    mug = fit_shape(small_mug_model, pts, FitConfig(up=(0, 0, 1), seed=0))
+    assert junk.confidence < mug.confidence
     assert fit.points.shape == (small_mug_model.n_points, 3) and fit.points.dtype == np.float32
     mesh = fit.mesh()
     assert len(mesh.vertices) == small_mug_model.n_vertices
