@@ -197,7 +197,7 @@ def fit(model, cloud, camera, upright: bool, seed: int):
 
 # -------------------------------------------------------------------------------- trials
 def placement_trial(task, condition, k, ctx) -> dict:
-    from warp.physics import check_placement
+    from warp.physics import check_placement, rndf_settings
 
     rng = np.random.default_rng([ctx.seed, TASKS.index(task), CONDITIONS.index(condition), k])
     files_c = ctx.files[task.child]
@@ -230,22 +230,24 @@ def placement_trial(task, condition, k, ctx) -> dict:
         fit_p = fit(ctx.model(task.parent), cloud_p, cam_p, True, ctx.seed + k)
         placement = ctx.place_demo(task.demo).transfer(fit_c, fit_p, **ctx.transfer_options)
     except Exception as exc:  # a failed fit or transfer is a failed trial, with its reason
-        return {**rec, "success": False, "reason": f"perception: {type(exc).__name__}: {exc}"}
+        why = f"perception: {type(exc).__name__}: {exc}"
+        extra = {"rndf_success": False, "rndf_reason": why} if len(ctx.judges) > 1 else {}
+        return {**rec, "success": False, "reason": why, **extra}
     # move the TRUE child by the motion predicted for its fitted frame
     motion = placement.T_world_child @ np.linalg.inv(fit_c.T_world_object)
     T_new = motion @ T_child
-    config = ctx.place_config
-    if task.hang:  # swinging into a hang drops the centre far; judge where it rests
-        config = dataclasses.replace(config, max_drop=None, min_support_height=0.15)
-    out = check_placement(child, T_new, parent, T_parent, config)
-    return {
-        **rec,
-        "success": out.success,
-        "reason": out.reason,
-        "penetration_mm": round(out.penetration * 1000, 2),
-        "drop_mm": round(out.drop * 1000, 1),
-        "fit_confidence": [round(float(fit_c.confidence), 3), round(float(fit_p.confidence), 3)],
-    }
+    rec["fit_confidence"] = [round(float(fit_c.confidence), 3), round(float(fit_p.confidence), 3)]
+    for judge in ctx.judges:
+        config = ctx.place_config if judge == "ours" else rndf_settings(ctx.place_config)
+        if task.hang:  # swinging into a hang drops the centre far; judge where it rests
+            config = dataclasses.replace(config, max_drop=None, min_support_height=0.15)
+        out = check_placement(child, T_new, parent, T_parent, config)
+        key = "" if judge == ctx.judges[0] else f"{judge}_"
+        rec[f"{key}success"] = out.success
+        rec[f"{key}reason"] = out.reason
+        rec[f"{key}penetration_mm"] = round(out.penetration * 1000, 2)
+        rec[f"{key}drop_mm"] = round(out.drop * 1000, 1)
+    return rec
 
 
 def grasp_trial(category, k, ctx) -> dict:
@@ -309,6 +311,7 @@ class Context:
         self.demos_dir = args.demos
         world = WorldConfig(cache_dir=args.cache)
         self.place_config = PlaceCheckConfig(world=world)
+        self.judges = ("ours", "rndf") if args.judge == "both" else (args.judge,)
         self.grasp_config = GraspCheckConfig(world=world)
         self.gripper = load_gripper(args.gripper)
         folders = {t.child for t in args.tasks} | {t.parent_folder for t in args.tasks}
@@ -385,20 +388,26 @@ class Context:
 
 # ------------------------------------------------------------------------------- report
 def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
-    placement = {}
-    for task in args.tasks:
-        entry: dict = {"trials": args.trials}
-        for cond in args.conditions:
-            rs = [r for r in records if r.get("task") == task.name and r["condition"] == cond]
-            entry[cond] = sum(r["success"] for r in rs) / len(rs) if rs else None
-            entry[f"{cond}_failures"] = dict(
-                Counter(r["reason"].split(":")[0] for r in rs if not r["success"])
-            )
-        entry["paper"] = {
-            "upright": PAPER[task.name][0] / 100,
-            "arbitrary": PAPER[task.name][1] / 100,
-        }
-        placement[task.name] = entry
+    def placement_table(key: str) -> dict:
+        placement = {}
+        for task in args.tasks:
+            entry: dict = {"trials": args.trials}
+            for cond in args.conditions:
+                rs = [r for r in records if r.get("task") == task.name and r["condition"] == cond]
+                entry[cond] = sum(r[f"{key}success"] for r in rs) / len(rs) if rs else None
+                entry[f"{cond}_failures"] = dict(
+                    Counter(r[f"{key}reason"].split(":")[0] for r in rs if not r[f"{key}success"])
+                )
+            entry["paper"] = {
+                "upright": PAPER[task.name][0] / 100,
+                "arbitrary": PAPER[task.name][1] / 100,
+            }
+            placement[task.name] = entry
+        return placement
+
+    judges = ("ours", "rndf") if args.judge == "both" else (args.judge,)
+    placement = placement_table("")
+    extra = {"placement_rndf": placement_table("rndf_")} if len(judges) > 1 else {}
     grasp = {}
     for cat in args.grasp:
         rs = [r for r in records if r.get("category") == cat]
@@ -411,6 +420,7 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
         "format": FORMAT,
         "version": VERSION,
         "placement": placement,
+        **extra,
         "grasp": grasp,
         "grasp_target": GRASP_TARGET / 100,
         "config": {
@@ -425,6 +435,7 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
             "lift": args.lift,
             "noise": not args.no_noise,
             "conditions": list(args.conditions),
+            "judge": args.judge,
         },
         "seconds": round(seconds, 1),
         "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}",
@@ -437,15 +448,19 @@ def pct(v) -> str:
 
 
 def table(summary: dict) -> str:
-    lines = [
-        "Placement success % (1 demo)     ours up / arb     paper up / arb    trials",
-    ]
+    judge = summary["config"]["judge"]
+    rndf = summary.get("placement_rndf")
+    first = "R-NDF" if judge == "rndf" else "ours"
+    head = f"Placement success % (1 demo)     {first:>5} up / arb"
+    head += "    R-NDF up / arb" if rndf else ""
+    lines = [head + "    paper up / arb    trials"]
     for name, e in summary["placement"].items():
         up, arb = PAPER[name]
-        lines.append(
-            f"  {name:<28}   {pct(e.get('upright'))} / {pct(e.get('arbitrary'))}"
-            f"          {up:3d} / {arb:3d}      {e['trials']:4d}"
-        )
+        row = f"  {name:<28}   {pct(e.get('upright'))} / {pct(e.get('arbitrary'))}"
+        if rndf:
+            r = rndf[name]
+            row += f"         {pct(r.get('upright'))} / {pct(r.get('arbitrary'))}"
+        lines.append(row + f"          {up:3d} / {arb:3d}      {e['trials']:4d}")
     lines.append("Grasp success %                  ours              target            trials")
     for cat, e in summary["grasp"].items():
         lines.append(
@@ -491,9 +506,28 @@ def parse(argv=None):
         default=None,
         help="release height above the predicted placement, m (default: the transfer's)",
     )
+    ap.add_argument(
+        "--judge",
+        choices=("ours", "rndf", "both"),
+        default="both",
+        help="placement physics: ours (200 g child, light damping, the table collides), "
+        "R-NDF's (10 g, damping 5, no child-table collisions; the paper's numbers), or both "
+        "(ours in 'placement', R-NDF's in 'placement_rndf')",
+    )
     ap.add_argument("--no-noise", action="store_true", help="render without depth noise")
     ap.add_argument("--quiet", action="store_true")
+    ap.add_argument(
+        "--combine",
+        type=Path,
+        nargs="+",
+        default=None,
+        metavar="JSON",
+        help="merge result files of runs over different tasks (same seed and trials, e.g. "
+        "run side by side) into --json, and print its table; runs nothing",
+    )
     args = ap.parse_args(argv)
+    if args.combine:
+        return args
     by_name = {t.name: t for t in TASKS}
     names = [n for n in args.tasks.split(",") if n]
     unknown = [n for n in names if n not in by_name]
@@ -515,8 +549,50 @@ def parse(argv=None):
     return args
 
 
+def combine(paths: list[Path]) -> dict:
+    """One summary from several runs' JSON files over disjoint tasks / grasp categories."""
+    runs = [json.loads(p.read_text()) for p in paths]
+    for p, r in zip(paths, runs, strict=True):
+        if r.get("format") != FORMAT:
+            raise SystemExit(f"physics_bench: error: {p} is not a {FORMAT} result")
+    keys = ("seed", "trials", "judge", "noise", "placement", "models", "demos", "meshes")
+    for p, r in zip(paths[1:], runs[1:], strict=True):
+        for k in keys:
+            if r["config"].get(k) != runs[0]["config"].get(k):
+                raise SystemExit(f"physics_bench: error: {p} has another {k} than {paths[0]}")
+    out = dict(runs[0])
+    for section in ("placement", "placement_rndf", "grasp"):
+        merged: dict = {}
+        for p, r in zip(paths, runs, strict=True):
+            overlap = set(merged) & set(r.get(section, {}))
+            if overlap:
+                raise SystemExit(f"physics_bench: error: {p} repeats {sorted(overlap)}")
+            merged.update(r.get(section, {}))
+        if merged or section != "placement_rndf":
+            out[section] = merged
+    out["records"] = [rec for r in runs for rec in r["records"]]
+    out["seconds"] = max(r["seconds"] for r in runs)  # wall clock of runs side by side
+    out["runs"] = [
+        {
+            "json": str(p),
+            "seconds": r["seconds"],
+            "tasks": list(r["placement"]),
+            "grasp": list(r["grasp"]),
+        }
+        for p, r in zip(paths, runs, strict=True)
+    ]
+    return out
+
+
 def main(argv=None) -> int:
     args = parse(argv)
+    if args.combine:
+        summary = combine(args.combine)
+        print(table(summary))
+        args.json.parent.mkdir(parents=True, exist_ok=True)
+        args.json.write_text(json.dumps(summary, indent=1) + "\n")
+        print(f"combined {len(args.combine)} runs; results: {args.json}")
+        return 0
     from tqdm import tqdm
 
     ctx = Context(args)

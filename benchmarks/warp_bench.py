@@ -18,6 +18,7 @@ upright 12-yaw mode; the JSON says exactly which clouds each side used.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import os
@@ -29,6 +30,7 @@ import numpy as np
 import torch
 import trimesh
 
+from warp.build_models import ROUND
 from warp.fit import FitConfig, fit_shape
 from warp.fit_views import render_partial_cloud
 from warp.geometry import axis_angle_error, random_rotations, rotation_angle
@@ -164,6 +166,9 @@ def main() -> None:
             t0 = time.perf_counter()
             model = learn_category(train, category=cat, seed=args.seed, progress=False)
             learn_s.append(time.perf_counter() - t0)
+            # solids of revolution fitted as the shipped models are: one x/y scale, and
+            # the cheaper yaw search (warp.build_models.ROUND)
+            model = dataclasses.replace(model, metadata={**model.metadata, "round": cat in ROUND})
             held = meshes[k]
             dense = None
             for mode in ("upright", "arbitrary"):
