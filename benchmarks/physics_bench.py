@@ -405,9 +405,8 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
             placement[task.name] = entry
         return placement
 
-    judges = ("ours", "rndf") if args.judge == "both" else (args.judge,)
     placement = placement_table("")
-    extra = {"placement_rndf": placement_table("rndf_")} if len(judges) > 1 else {}
+    extra = {"placement_rndf": placement_table("rndf_")} if len(ctx.judges) > 1 else {}
     grasp = {}
     for cat in args.grasp:
         rs = [r for r in records if r.get("category") == cat]

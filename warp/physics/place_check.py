@@ -3,9 +3,9 @@
 The parent (tree, mug, container) is fixed at its pose on the table (as its exact
 triangle mesh, see `WorldConfig.exact_static`); the child (V-HACD hulls) is put at the
 predicted pose and released. It fails at once if it starts interpenetrating the
-parent or the table by more than `max_penetration` (measured before any step: exactly
-for a watertight parent, else with pybullet closest points, so a prediction cannot "succeed" by being pushed out of a
-collision); otherwise the world runs for `settle_s` seconds and the placement succeeds
+parent or the table by more than `max_penetration` (measured before any step, so a
+prediction cannot "succeed" by being pushed out of a collision: exactly for a watertight
+parent, else with pybullet closest points); otherwise the world runs for `settle_s` seconds and the placement succeeds
 when the child touches the parent, does not touch the table, and has not "dropped":
 fallen more than `max_drop`, or (with `min_support_height`) come to rest touching the
 parent only low down, as a mug that slid off a branch onto the tree's foot does.
