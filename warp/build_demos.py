@@ -302,14 +302,15 @@ class PlaceSpec:
     child: str
     parent: str
     make: Callable[[Any, Any], tuple[Any, Any]]  # (child model, parent model) -> fits
-    release_lift: float  # m above the predicted pose the child is let go
+    release_lift: float  # m above the predicted pose the child is let go (drops only)
+    release: str = "drop"  # "hang": let go at rest, mid-opening (warp.interaction.hang)
 
 
 # Set down from 1.5 cm, a child resting on or in its parent absorbs a single-view fit's
 # height error (bowl on mug: 65/85 -> 95/95 % in the physics benchmark, 20 trials);
 # a hung mug dropped that far bounces off the branch (40/35 -> 35/20 %), so 5 mm.
 PLACEMENTS = (
-    PlaceSpec("mug_on_tree", "mug", "tree", mug_on_tree, 0.005),
+    PlaceSpec("mug_on_tree", "mug", "tree", mug_on_tree, 0.005, release="hang"),
     PlaceSpec("bowl_on_mug", "bowl", "mug", bowl_on_mug, 0.015),
     PlaceSpec("bottle_in_box", "bottle", "box", bottle_in_box, 0.015),
 )
@@ -383,6 +384,7 @@ def build(
                 "child_model_fingerprint": model_fingerprint(cm),
                 "parent_model_fingerprint": model_fingerprint(pm),
                 "release_lift": spec.release_lift,
+                "release": spec.release,
                 "made_by": "warp.build_demos",
             },
         )

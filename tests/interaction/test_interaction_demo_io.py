@@ -134,3 +134,22 @@ def test_corrupt_files_are_refused(tmp_path) -> None:
     (tmp_path / "dir.npz").mkdir()
     with pytest.raises(WarpError, match="folder"):
         read_demo(tmp_path / "dir.npz")
+
+
+def test_hang_release_round_trips_and_unknown_releases_are_refused(tmp_path, shapes) -> None:
+    mug = shapes.make_fit("mug", *shapes.mug_points(shapes.MugShape()), np.eye(4))
+    tree = shapes.make_fit(
+        "tree", *shapes.tree_points(shapes.TreeShape()), shapes.pose(0, (0.08, 0.0, -0.18))
+    )
+    demo = PlaceDemo.from_fits(mug, tree, name="hang", metadata={"release": "hang"})
+    good = demo.save(tmp_path / "hang.npz")
+    back = PlaceDemo.load(good)
+    _same(demo, back)
+    assert back.metadata["release"] == "hang"
+    with np.load(good, allow_pickle=False) as npz:
+        meta = json.loads(npz[META_KEY].tobytes())
+    bad = tmp_path / "throw.npz"
+    _rewrite(good, bad, meta_update={"metadata": {**meta["metadata"], "release": "throw"}})
+    with pytest.raises(WarpError, match="unknown release 'throw'") as info:
+        PlaceDemo.load(bad)
+    assert str(bad) in str(info.value) and "\n" not in str(info.value)

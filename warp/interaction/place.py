@@ -24,6 +24,7 @@ from scipy.spatial import cKDTree
 from warp.demo_io import read_demo, write_demo
 from warp.errors import WarpError
 from warp.interaction.common import farthest_point_indices, inverse, jsonable
+from warp.interaction.hang import hang_release
 from warp.kabsch import kabsch, transform_points
 from warp.results import Placement, ShapeFit
 
@@ -68,6 +69,9 @@ class PlaceDemo:
         metadata: dict | None = None,
     ) -> PlaceDemo:
         """Record a demo from the child and parent fits at release (world frame).
+
+        `metadata={"release": "hang"}` makes it a hang (a mug on a branch): `transfer`
+        then lets the child go at rest on the support (`warp.interaction.hang`).
 
         `initial_child_fit`: the child as fitted in its initial state (before it was
         moved). When given, the demo's `self_error` is how far the placement it
@@ -141,6 +145,10 @@ class PlaceDemo:
         up axis (its object z): released a little above, a small fit error drops the
         child onto the parent instead of starting it in penetration. `lift=None` takes
         the demo's own release height (`metadata["release_lift"]`, metres) or 5 mm.
+        A demo whose `metadata["release"]` is "hang" (a mug hung on a branch) is instead
+        released at rest and in the middle of the handle's opening
+        (`warp.interaction.hang.hang_release`, about the axis of the warped parent
+        points), not lifted unless `lift` says so.
         """
         if child_fit.points.shape[0] != self.n_child_points:
             raise WarpError(
@@ -158,10 +166,13 @@ class PlaceDemo:
         T_world_child = kabsch(virtual, target)
         d = transform_points(T_world_child, virtual) - target
         rms = float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
-        if resolve:
+        hang = resolve and self.metadata.get("release") == "hang"
+        if hang:
+            T_world_child = hang_release(T_world_child, child_fit, parent_fit, target)
+        elif resolve:
             T_world_child = resolve_penetration(T_world_child, child_fit, parent_fit)
         if lift is None:
-            lift = float(self.metadata.get("release_lift", DEFAULT_LIFT))
+            lift = 0.0 if hang else float(self.metadata.get("release_lift", DEFAULT_LIFT))
         if lift:
             T_world_child = T_world_child.copy()
             T_world_child[:3, 3] += lift * np.asarray(parent_fit.T_world_object)[:3, 2]
@@ -199,12 +210,18 @@ class PlaceDemo:
         f = read_demo(path)
         if f.kind != "place":
             raise WarpError(f"{path}: is a {f.kind} demo, not a placement demo")
-        return cls.from_file(f)
+        try:
+            return cls.from_file(f)
+        except WarpError as exc:
+            raise WarpError(f"{path}: {exc}") from None
 
     @classmethod
     def from_file(cls, f: Any) -> PlaceDemo:
         """Build from a validated `warp.demo_io.DemoFile`."""
         a, m = f.arrays, f.meta
+        meta = dict(m.get("metadata") or {})
+        if meta.get("release", "drop") not in ("drop", "hang"):
+            raise WarpError(f"unknown release {meta['release']!r} (drop or hang)")
         return cls(
             name=m["name"],
             child_category=m["child_category"],
@@ -216,7 +233,7 @@ class PlaceDemo:
             n_parent_points=int(m["n_parent_points"]),
             T_parent_child=a["T_parent_child"].astype(np.float64),
             self_error=float(m["self_error"]),
-            metadata=dict(m.get("metadata") or {}),
+            metadata=meta,
         )
 
 

@@ -1,0 +1,129 @@
+"""Hung release (warp.interaction.hang): the shipped mug-on-tree demo lets the mug go at
+rest, threaded on the branch, clear of it on the fits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from warp.interaction import place_demos
+from warp.interaction.fits import canonical_fit
+from warp.interaction.hang import rest_rotation, support_axis
+from warp.kabsch import transform_points
+
+
+def test_rest_rotation_puts_the_centre_of_mass_below_the_axis() -> None:
+    rng = np.random.default_rng(0)
+    up = np.array([0.0, 0.0, 1.0])
+    for _ in range(20):
+        centre = rng.normal(size=3)
+        axis = np.array([np.cos(0.4), 0.0, np.sin(0.4)])  # a branch rising at 23 degrees
+        axis = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix() @ axis
+        com = centre + rng.normal(scale=0.05, size=3)
+        M = rest_rotation(com, centre, axis, up)
+        moved = M[:3, :3] @ com + M[:3, 3]
+        r0 = (com - centre) - ((com - centre) @ axis) * axis
+        r1 = (moved - centre) - ((moved - centre) @ axis) * axis
+        assert np.isclose(np.linalg.norm(r0), np.linalg.norm(r1))  # turned about the axis
+        assert abs(np.cross(axis, up) @ r1) < 1e-9  # in the axis' vertical plane
+        assert r1 @ up < 0  # and below it
+        np.testing.assert_allclose(M[:3, :3] @ axis, axis, atol=1e-9)
+
+
+def test_support_axis_needs_a_rod() -> None:
+    rng = np.random.default_rng(1)
+    t = rng.uniform(-0.03, 0.03, 200)
+    a = np.array([0.6, 0.0, 0.8])
+    rod = t[:, None] * a + rng.normal(scale=0.004, size=(200, 3))
+    centre, axis = support_axis(rod)
+    assert abs(axis @ a) > 0.99 and np.linalg.norm(centre) < 0.005
+    phi = rng.uniform(0, 2 * np.pi, 200)
+    ring = np.stack([np.cos(phi), np.sin(phi), np.zeros(200)], axis=1) * 0.05
+    assert support_axis(ring) is None
+    assert support_axis(rod[:2]) is None
+
+
+def _inside(mesh, points) -> np.ndarray:
+    import open3d as o3d
+
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(
+        o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
+        o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)),
+    )
+    q = o3d.core.Tensor(np.asarray(points, np.float32))
+    return scene.compute_occupancy(q).numpy() > 0.5
+
+
+def _collides(child, T_world_child, parent) -> bool:
+    """Child points in the fitted parent, or parent points in the fitted child."""
+    pts = transform_points(T_world_child, child.points_object.astype(np.float64))
+    local = transform_points(np.linalg.inv(T_world_child), parent.points.astype(np.float64))
+    return bool(
+        _inside(parent.mesh("world"), pts).any() or _inside(child.mesh("object"), local).any()
+    )
+
+
+def _off_plane(T: np.ndarray, support: np.ndarray, up: np.ndarray, com_obj: np.ndarray) -> float:
+    """How far the centre of mass (child at T) is beside the support's axis."""
+    centre, axis = support_axis(support)
+    side = np.cross(axis, up)
+    side /= np.linalg.norm(side)
+    return float(abs((transform_points(T, com_obj)[0] - centre) @ side))
+
+
+@pytest.fixture(scope="module")
+def models():
+    from warp.model import load_model
+
+    return {c: load_model(c) for c in ("mug", "tree")}
+
+
+def test_shipped_hang_releases_the_mug_at_rest_and_threaded(models) -> None:
+    """On 8 random mug and tree instances (latents of up to unit spread, +-10 % scales,
+    random poses): the released mug is turned to hang at rest below the branch (the
+    axis of the demo's warped tree points), slid across it by at most 16 mm, clear of
+    the fitted tree, and the branch still threads its handle (lowered or raised 3 cm,
+    the mug runs into the tree). The plain Kabsch poses (the demo's, mug beside the
+    branch) are mostly not at rest, so the rest check can fail."""
+    demo = next(d for d in place_demos() if d.name == "mug_on_tree")
+    assert demo.metadata["release"] == "hang"
+    rng = np.random.default_rng(4)
+    beside = []  # the plain poses' centres of mass beside the branch
+    for _ in range(8):
+        fits = {}
+        for c, m in models.items():
+            # at most unit spread: the latents fits of the real trees take (|v| < 1); the
+            # tree model's first component spreads ~8 wide, into shapes no tree has
+            sd = np.minimum(np.sqrt(np.asarray(m.pca_variances)), 1.0)
+            T = np.eye(4)
+            T[:3, :3] = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+            T[:2, 3] = rng.uniform(-0.3, 0.3, 2)
+            fits[c] = canonical_fit(
+                m,
+                T,
+                latent=(rng.normal(size=sd.shape) * sd).astype(np.float32),
+                scale=rng.uniform(0.9, 1.1, 3).astype(np.float32),
+            )
+        mug, tree = fits["mug"], fits["tree"]
+        plain = demo.transfer(mug, tree, resolve=False, lift=0.0).T_world_child
+        hung = demo.transfer(mug, tree).T_world_child
+        up = tree.T_world_object[:3, 2]
+        com_obj = mug.mesh("object").center_mass[None]
+        support = tree.points[demo.parent_indices].astype(np.float64)
+        centre, axis = support_axis(support)
+        # turned about the branch until the centre of mass is straight below it ...
+        rest = rest_rotation(transform_points(plain, com_obj)[0], centre, axis, up) @ plain
+        assert _off_plane(rest, support, up, com_obj) < 1e-6
+        np.testing.assert_allclose(hung[:3, :3], rest[:3, :3], atol=1e-9)
+        # ... then slid at most 16 mm across it, to the middle of the handle's opening
+        slide = hung[:3, 3] - rest[:3, 3]
+        assert abs(slide @ axis) < 1e-9 and np.linalg.norm(slide) <= 0.016 * np.sqrt(2) + 1e-9
+        beside.append(_off_plane(plain, support, up, com_obj))
+        assert not _collides(mug, hung, tree)
+        for dz in (-0.03, 0.03):
+            moved = hung.copy()
+            moved[:3, 3] += dz * up
+            assert _collides(mug, moved, tree), "the branch does not thread the handle"
+    assert np.median(beside) > 0.02, "the demo's own poses are already at rest"
