@@ -307,8 +307,9 @@ class PlaceSpec:
 
 
 # Set down from 1.5 cm, a child resting on or in its parent absorbs a single-view fit's
-# height error (bowl on mug: 65/85 -> 95/95 % in the physics benchmark, 20 trials);
-# a hung mug dropped that far bounces off the branch (40/35 -> 35/20 %), so 5 mm.
+# height error (bowl on mug: 65/85 -> 95/95 % in the physics benchmark, 20 trials).
+# A hung mug is let go at rest in the middle of its handle's opening instead (release
+# "hang": 53/41 -> 61/42 %, 100 trials); its 5 mm applies only to `transfer(resolve=False)`.
 PLACEMENTS = (
     PlaceSpec("mug_on_tree", "mug", "tree", mug_on_tree, 0.005, release="hang"),
     PlaceSpec("bowl_on_mug", "bowl", "mug", bowl_on_mug, 0.015),

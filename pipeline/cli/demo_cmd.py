@@ -237,6 +237,12 @@ def place(
     ),
     detector: str = typer.Option("geometric", help="Detector for --from."),
     delta: float = typer.Option(0.03, help="Pair distance δ (m; reference code: 0.03)."),
+    release: str = typer.Option(
+        "drop",
+        help="How the child is let go on new objects: drop (set down from the demo's "
+        "pose, lifted 5 mm) or hang (a child hung on a rod-like part, such as a mug by "
+        "its handle on a branch: turned to rest below it, in the middle of the opening).",
+    ),
     name: str | None = typer.Option(None, help="Demo name (default: the file's stem)."),
     seed: int = typer.Option(0, help="Seed for fitting and sampling."),
 ) -> None:
@@ -244,7 +250,8 @@ def place(
 
     Examples:
 
-        iw demo place --child mug --parent tree --from hang.mcap --at 4.0 --out mug_tree.npz
+        iw demo place --child mug --parent tree --from hang.mcap --at 4.0 --release hang \\
+            --out mug_tree.npz
 
         iw demo place --child mug --parent tree --child-object mug.ply \\
             --parent-object tree.ply --out mug_tree.npz
@@ -256,6 +263,8 @@ def place(
     from warp.interaction.fits import fit_object, object_points
     from warp.model import load_model
 
+    if release not in ("drop", "hang"):
+        raise WarpError(f"iw demo place: --release must be drop or hang, not {release!r}")
     cm, pm = load_model(child), load_model(parent)
     initial = None
     if from_recording is not None:
@@ -280,6 +289,7 @@ def place(
         initial_child_fit=initial,
         name=name or out.stem,
         config=PlaceDemoConfig(delta=delta, seed=seed),
+        metadata={"release": release},
     )
     path = demo.save(out)
     typer.echo(

@@ -94,7 +94,19 @@ def test_demo_place_from_object_files(tmp_path, capsys) -> None:
     assert rc == 0, capsys.readouterr().err
     demo = load_demo(out)
     assert isinstance(demo, PlaceDemo) and demo.child_category == "mug"
+    assert demo.metadata["release"] == "drop"
     assert main(["demo", "show", str(out), "--rrd", str(tmp_path / "p.rrd")]) == 0
+    hung = tmp_path / "hung.npz"
+    rc = main(["demo", "place", "--child", "mug", "--parent", "tree", "--child-object",
+               str(mug_file), "--parent-object", str(tree_file), "--release", "hang",
+               "--out", str(hung)])  # fmt: skip
+    assert rc == 0 and load_demo(hung).metadata["release"] == "hang"
+    capsys.readouterr()
+    rc = main(["demo", "place", "--child", "mug", "--parent", "tree", "--child-object",
+               str(mug_file), "--parent-object", str(tree_file), "--release", "throw",
+               "--out", str(tmp_path / "x.npz")])  # fmt: skip
+    err = capsys.readouterr().err
+    assert rc != 0 and "--release" in err and not (tmp_path / "x.npz").exists()
 
 
 @pytest.mark.slow
