@@ -128,7 +128,8 @@ def test_rim_grasp_on_fitted_procedural_mugs(models, gripper) -> None:
 
 def test_shipped_placements_carry_their_release_height(models) -> None:
     """`transfer()` releases the child at the demo's own height above the Kabsch pose
-    (resting tasks from 1.5 cm, the hang from 5 mm); an explicit `lift` overrides it."""
+    (resting tasks from 1.5 cm, the hang from 5 mm, here without the hung release); an
+    explicit `lift` overrides it."""
     from warp.build_demos import PLACEMENTS
 
     lifts = {p.name: p.release_lift for p in PLACEMENTS}
