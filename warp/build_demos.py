@@ -29,6 +29,7 @@ from warp.interaction import GraspDemo, PlaceDemo, shipped_demos_dir
 from warp.interaction.fits import canonical_fit
 from warp.interaction.grasp import GraspTransferConfig, _collisions
 from warp.kabsch import transform_points
+from warp.raycast import raycasting_scene
 
 
 def model_fingerprint(model: Any) -> str:
@@ -43,11 +44,7 @@ def _ray_hits(mesh: Any, origin: np.ndarray, direction: np.ndarray) -> np.ndarra
     """Distances along a ray to every surface crossing, sorted."""
     import open3d as o3d
 
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
-    )
+    scene = raycasting_scene(mesh.vertices, mesh.faces)
     d = np.asarray(direction, dtype=np.float64)
     d = d / np.linalg.norm(d)
     out, start = [], np.asarray(origin, dtype=np.float64)

@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from warp.raycast import raycasting_scene
+
 
 def look_at(camera: np.ndarray, target: np.ndarray, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """T_world_camera (4,4) for an OpenCV camera (x right, y down, z forward)."""
@@ -52,11 +54,7 @@ def render_partial_cloud(
     d = d_cam @ T[:3, :3].T
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     rays = np.concatenate([np.broadcast_to(T[:3, 3], d.shape), d], 1).astype(np.float32)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(mesh.vertices, np.float32)),
-        o3d.core.Tensor(np.asarray(mesh.faces, np.uint32)),
-    )
+    scene = raycasting_scene(mesh.vertices, mesh.faces)
     hit = scene.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy()
     ok = np.isfinite(hit)
     rng = np.random.default_rng(seed)

@@ -25,6 +25,7 @@ from warp.demo_io import read_demo, write_demo
 from warp.errors import WarpError
 from warp.interaction.common import farthest_point_indices, inverse, jsonable, translation
 from warp.kabsch import kabsch, transform_points
+from warp.raycast import raycasting_scene
 from warp.results import Grasp, ShapeFit
 
 
@@ -229,11 +230,7 @@ def close_fingers(
 
     pads = np.asarray(gripper.finger_inner_points(opening, n_samples), dtype=np.float32)
     side = np.where(pads[:, 1] >= 0, 1, -1).astype(np.int8)
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(mesh_gripper_frame.vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.asarray(mesh_gripper_frame.faces, dtype=np.uint32)),
-    )
+    scene = raycasting_scene(mesh_gripper_frame.vertices, mesh_gripper_frame.faces)
     dirs = np.zeros_like(pads)
     dirs[:, 1] = -side  # left finger moves to -y, right finger to +y
     rays = o3d.core.Tensor(np.hstack([pads, dirs]).astype(np.float32))
@@ -507,11 +504,7 @@ def _collisions(
 
     verts, faces = gripper_geometry(gripper).mesh_arrays(open_width)
     lo, hi = verts.min(axis=0) - 1e-3, verts.max(axis=0) + 1e-3
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(verts.astype(np.float32)),
-        o3d.core.Tensor(np.asarray(faces, dtype=np.uint32)),
-    )
+    scene = raycasting_scene(verts, faces)
     T_g_w = inverse(T_world_gripper)
 
     centre_w = (T_world_gripper[:3, :3] @ (0.5 * (lo + hi)) + T_world_gripper[:3, 3]).astype(

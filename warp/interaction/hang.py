@@ -19,6 +19,7 @@ from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
 from warp.kabsch import transform_points
+from warp.raycast import occupied, raycasting_scene
 from warp.results import ShapeFit
 
 
@@ -56,23 +57,6 @@ def rest_rotation(
     M[:3, :3] = Rotation.from_rotvec(a * angle).as_matrix()
     M[:3, 3] = centre - M[:3, :3] @ centre
     return M
-
-
-def _scene(mesh):
-    import open3d as o3d
-
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
-    )
-    return scene
-
-
-def _occupied(scene, points: np.ndarray) -> np.ndarray:
-    import open3d as o3d
-
-    return scene.compute_occupancy(o3d.core.Tensor(points.astype(np.float32))).numpy() > 0.5
 
 
 def _thin(points: np.ndarray, at_most: int) -> np.ndarray:
@@ -127,14 +111,17 @@ def hang_release(
     hit = np.zeros(len(offsets), dtype=bool)
     if len(child_pts):
         q = (child_pts[None] + offsets[:, None]).reshape(-1, 3)
-        hit |= _occupied(_scene(parent_fit.mesh("world")), q).reshape(len(offsets), -1).any(1)
+        parent_mesh = parent_fit.mesh("world")
+        scene = raycasting_scene(parent_mesh.vertices, parent_mesh.faces)
+        hit |= occupied(scene, q).reshape(len(offsets), -1).any(1)
     if len(parent_pts):
         # moving the child by +o is moving the parent points by -o in the child's frame
         T_inv = np.linalg.inv(T)
         local = transform_points(T_inv, parent_pts)
         off_local = offsets @ T_inv[:3, :3].T
         q = (local[None] - off_local[:, None]).reshape(-1, 3)
-        hit |= _occupied(_scene(mesh), q).reshape(len(offsets), -1).any(1)
+        scene = raycasting_scene(mesh.vertices, mesh.faces)
+        hit |= occupied(scene, q).reshape(len(offsets), -1).any(1)
     free = ~hit.reshape(n, n)
     if not free.any():
         return T

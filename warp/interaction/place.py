@@ -26,6 +26,7 @@ from warp.errors import WarpError
 from warp.interaction.common import farthest_point_indices, inverse, jsonable
 from warp.interaction.hang import hang_release
 from warp.kabsch import kabsch, transform_points
+from warp.raycast import occupied, raycasting_scene
 from warp.results import Placement, ShapeFit
 
 DEFAULT_LIFT = 0.005  # m, release height when a demo does not set its own
@@ -255,11 +256,7 @@ def resolve_penetration(
     import open3d as o3d
 
     mesh = parent_fit.mesh("world")
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(mesh.vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.asarray(mesh.faces, dtype=np.uint32)),
-    )
+    scene = raycasting_scene(mesh.vertices, mesh.faces)
     pts = np.asarray(child_fit.points_object, dtype=np.float64)[::2]
     verts = np.asarray(mesh.vertices)
     lo, hi = verts.min(axis=0) - 0.002, verts.max(axis=0) + 0.002
@@ -270,7 +267,7 @@ def resolve_penetration(
         if len(p) == 0:
             return 0.0, np.zeros(3)
         # occupancy (ray parity) is ~20x cheaper than signed distance: test, then measure
-        inside = scene.compute_occupancy(o3d.core.Tensor(p)).numpy() > 0.5
+        inside = occupied(scene, p)
         if not inside.any():
             return 0.0, np.zeros(3)
         q = p[inside]

@@ -19,6 +19,7 @@ import numpy as np
 import trimesh
 
 from warp.physics.world import World, WorldConfig
+from warp.raycast import raycasting_scene
 
 
 @dataclass(frozen=True)
@@ -99,11 +100,7 @@ def _exact_penetration(
     q = q[np.all((q >= lo) & (q <= hi), axis=1)]
     if len(q) == 0:
         return 0.0
-    scene = o3d.t.geometry.RaycastingScene()
-    scene.add_triangles(
-        o3d.core.Tensor(np.asarray(parent_mesh.vertices, dtype=np.float32)),
-        o3d.core.Tensor(np.asarray(parent_mesh.faces, dtype=np.uint32)),
-    )
+    scene = raycasting_scene(parent_mesh.vertices, parent_mesh.faces)
     sd = scene.compute_signed_distance(o3d.core.Tensor(q.astype(np.float32))).numpy()
     return max(0.0, -float(sd.min()))
 
