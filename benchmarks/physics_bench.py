@@ -54,6 +54,7 @@ PAPER = {
     "bottle_in_container": (62, 60),
 }
 GRASP_TARGET = 95  # issue 4: target grasp success on unseen objects, %
+FIT_RETRIES = 2  # refits of a fit under 0.5 confidence (`iw process --fit-retries`, off there)
 
 
 @dataclass(frozen=True)
@@ -183,7 +184,7 @@ def observe(mesh, T_world_object, rng, noise=True) -> tuple[np.ndarray, np.ndarr
     return pts.astype(np.float32), T[:3, 3].copy()
 
 
-def fit(model, cloud, camera, upright: bool, seed: int):
+def fit(model, cloud, camera, upright: bool, seed: int, retries: int = FIT_RETRIES):
     from warp.fit import FitConfig, fit_shape
 
     cfg = FitConfig(
@@ -191,6 +192,7 @@ def fit(model, cloud, camera, upright: bool, seed: int):
         up=(0.0, 0.0, 1.0) if upright else None,
         camera=camera,
         seed=seed,
+        retries=retries,
     )
     return fit_shape(model, cloud, cfg)
 
@@ -226,8 +228,15 @@ def placement_trial(task, condition, k, ctx) -> dict:
     try:
         cloud_c, cam_c = observe(child, T_child, rng, ctx.noise)
         cloud_p, cam_p = observe(parent, T_parent, rng, ctx.noise)
-        fit_c = fit(ctx.model(task.child), cloud_c, cam_c, condition == "upright", ctx.seed + k)
-        fit_p = fit(ctx.model(task.parent), cloud_p, cam_p, True, ctx.seed + k)
+        fit_c = fit(
+            ctx.model(task.child),
+            cloud_c,
+            cam_c,
+            condition == "upright",
+            ctx.seed + k,
+            ctx.fit_retries,
+        )
+        fit_p = fit(ctx.model(task.parent), cloud_p, cam_p, True, ctx.seed + k, ctx.fit_retries)
         placement = ctx.place_demo(task.demo).transfer(fit_c, fit_p, **ctx.transfer_options)
     except Exception as exc:  # a failed fit or transfer is a failed trial, with its reason
         why = f"perception: {type(exc).__name__}: {exc}"
@@ -262,7 +271,7 @@ def grasp_trial(category, k, ctx) -> dict:
     rec = {"category": category, "trial": k, "object": f.name}
     try:
         cloud, cam = observe(mesh, T_obj, rng, ctx.noise)
-        fitted = fit(ctx.model(category), cloud, cam, True, ctx.seed + k)
+        fitted = fit(ctx.model(category), cloud, cam, True, ctx.seed + k, ctx.fit_retries)
         up = np.array([0.0, 0.0, 1.0])
         grasps = rank_grasps(
             ctx.grasp_demos(category), fitted, ctx.gripper, cloud=cloud, up=up, table=(up, 0.0)
@@ -308,6 +317,7 @@ class Context:
             self.transfer_options["lift"] = args.lift
         self.noise = not args.no_noise
         self.models_dir = args.models
+        self.fit_retries = args.fit_retries
         self.demos_dir = args.demos
         world = WorldConfig(cache_dir=args.cache)
         self.place_config = PlaceCheckConfig(world=world)
@@ -435,6 +445,7 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
             "noise": not args.no_noise,
             "conditions": list(args.conditions),
             "judge": args.judge,
+            "fit_retries": args.fit_retries,
         },
         "seconds": round(seconds, 1),
         "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}",
@@ -483,6 +494,12 @@ def parse(argv=None):
     ap.add_argument("--json", type=Path, default=DEFAULT_JSON)
     ap.add_argument(
         "--models", type=Path, default=None, help="folder of <category>.npz (default: shipped)"
+    )
+    ap.add_argument(
+        "--fit-retries",
+        type=int,
+        default=FIT_RETRIES,
+        help="refits of a fit under 0.5 confidence (FitConfig.retries)",
     )
     ap.add_argument("--demos", type=Path, default=None, help="demo folder (default: shipped)")
     ap.add_argument("--gripper", default="panda")
@@ -563,12 +580,21 @@ def combine(paths: list[Path]) -> dict:
     for section in ("placement", "placement_rndf", "grasp"):
         merged: dict = {}
         for p, r in zip(paths, runs, strict=True):
-            overlap = set(merged) & set(r.get(section, {}))
-            if overlap:
-                raise SystemExit(f"physics_bench: error: {p} repeats {sorted(overlap)}")
-            merged.update(r.get(section, {}))
+            for name, entry in r.get(section, {}).items():
+                if name not in merged:
+                    merged[name] = dict(entry)
+                    continue
+                # one task's start conditions from separate runs (each run's own keys)
+                mine = [c for c in CONDITIONS if c in entry]
+                if section == "grasp" or not mine or any(c in merged[name] for c in mine):
+                    raise SystemExit(f"physics_bench: error: {p} repeats {section} {name!r}")
+                merged[name].update(entry)
         if merged or section != "placement_rndf":
             out[section] = merged
+    out["config"] = dict(
+        runs[0]["config"],
+        conditions=[c for c in CONDITIONS if any(c in r["config"]["conditions"] for r in runs)],
+    )
     out["records"] = [rec for r in runs for rec in r["records"]]
     out["seconds"] = max(r["seconds"] for r in runs)  # wall clock of runs side by side
     out["runs"] = [

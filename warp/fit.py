@@ -70,6 +70,13 @@ class FitConfig:
     # which a mug's handle yaw needs (see `_fit_default`); False keeps the cheaper search
     # (the geometric detector's labelling fits, which must stay within the frame budget).
     wide_search: bool = True
+    # Refits from other restarts (search seeds seed + 1000 i, same observed points) while
+    # the fit's confidence is under `retry_below`, and keeps the lowest cost: a single
+    # view now and then leaves every restart in one shrunken or turned local minimum
+    # (physics benchmark, arbitrary mugs: 8 of 100 fits under 0.5, none placed; trees:
+    # a branch fitted at 0.35 with a cost 9x the 0.84 refit's). 0 = one fit.
+    retries: int = 0
+    retry_below: float = 0.5
 
 
 @dataclass
@@ -320,11 +327,28 @@ def fit_shape(
     """
     t0 = time.perf_counter()
     cfg = config
+    if cfg.retries < 0:
+        raise WarpError(f"retries must be >= 0, got {cfg.retries}")
+    best = _fit_once(model, points, cfg, int(cfg.seed))
+    for i in range(1, cfg.retries + 1):
+        if not best.confidence < cfg.retry_below:  # also stops on a NaN confidence
+            break
+        again = _fit_once(model, points, cfg, int(cfg.seed) + 1000 * i)
+        if again.cost < best.cost:
+            best = again
+    return replace(best, seconds=time.perf_counter() - t0)
+
+
+def _fit_once(
+    model: CategoryModel, points: np.ndarray, cfg: FitConfig, search_seed: int
+) -> ShapeFit:
+    """One fit; `search_seed` seeds the restarts, `cfg.seed` the observed-point subsample."""
+    t0 = time.perf_counter()
     if cfg.preset not in PRESETS:
         raise WarpError(f"unknown fit preset {cfg.preset!r} (choose {' or '.join(PRESETS)})")
     paper = cfg.preset == "paper"
     pts = _validate_points(points)
-    gen = torch.Generator().manual_seed(int(cfg.seed))
+    gen = torch.Generator().manual_seed(search_seed)
     rng = np.random.default_rng(cfg.seed)
     if not paper and len(pts) > cfg.max_points:
         pts = pts[np.sort(rng.choice(len(pts), cfg.max_points, replace=False))]
@@ -427,6 +451,8 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     if p.v.shape[0] > 1:
         c = _full_cost(prob, p, cfg, False)
         p = p.select(torch.argsort(c)[:1])
+    if wide and not upright and cfg.init is None and cfg.polish:
+        p = _turns_about_up(prob, p, cfg, gen)
     # a warm start never ends worse than it began (Adam on point subsamples can drift a
     # converged fit up by a few per cent of its full cost)
     if start is not None and float(_full_cost(prob, start, cfg, False)[0]) < float(
@@ -434,6 +460,36 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     ):
         p = start
     return p
+
+
+def _turns_about_up(prob: _Problem, p: _Params, cfg: FitConfig, gen) -> _Params:
+    """The SE(3) winner and its turns by 90, 180 and 270 degrees about its own up axis
+    (object z, through the model's centroid), each polished; the lowest full cost wins.
+
+    A mug seen from an arbitrary side is a near-solid of revolution plus a handle on a
+    few per cent of the points: the SE(3) search can settle with the body right and the
+    handle turned away from where it is seen (physics benchmark, seed 3: 4 of 100
+    arbitrary mugs with their handle in view fitted 110-175 deg off, confidence
+    0.69-0.79). Turning about the body's axis is the one move that keeps the body and
+    tries the handle elsewhere."""
+    with torch.no_grad():
+        R = prob.rotations(p)[0]
+        c = prob.object_points(p, None)[0].mean(0)
+        turns = []
+        for k in range(4):
+            a = k * math.pi / 2
+            ca, sa = math.cos(a), math.sin(a)
+            Rz = torch.tensor([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]], device=prob.dev)
+            turns.append(R @ Rz)
+        Rt = torch.stack(turns)  # (4,3,3)
+        q = p.select(torch.zeros(4, dtype=torch.long, device=prob.dev))
+        q.r6 = Rt[:, :2, :].clone()
+        q.t = p.t.expand(4, 3) + (R @ c)[None] - Rt @ c
+    _run_adam(prob, q, cfg, 40, 1000, 1000, 3e-3, gen, False, free_tilt=True, patience=10)
+    cost = _full_cost(prob, q, cfg, False)
+    best = q.select(torch.argsort(cost)[:1])
+    # polishing on point subsamples can drift a converged fit up: keep the winner then
+    return best if float(cost.min()) < float(_full_cost(prob, p, cfg, False)[0]) else p
 
 
 def _result(model, prob, p, cfg, paper, origin, seconds) -> ShapeFit:

@@ -86,6 +86,12 @@ def process(
     reject_below: float = typer.Option(
         0.1, min=0.0, max=1.0, help="Fits with a confidence below this are marked rejected."
     ),
+    fit_retries: int = typer.Option(
+        0,
+        min=0,
+        help="Refit a fit under 0.5 confidence from other restarts up to N times, "
+        "keeping the lowest cost (each costs a full fit; the physics benchmark uses 2).",
+    ),
     grasp_demos: Path | None = typer.Option(
         None, help="Folder of grasp demos (default: the shipped ones)."
     ),
@@ -160,6 +166,7 @@ def process(
         seed=seed,
         reject_below=reject_below,
         fit_preset=preset,
+        fit_retries=fit_retries,
         grasps=not no_grasps,
         grasp_demos_dir=grasp_demos,
         place_demos_dir=place_demos,

@@ -3,8 +3,10 @@
 The table normal is the up axis (`FitConfig.up`) and, for single-camera clouds, the
 camera centre enables the visibility-aware cost (`FitConfig.camera`). A fit the
 detector already made for the same label and cloud (the geometric detector labels by
-fitting) is reused. An upright fit whose lowest point is within `snap_to_table` of the
-table is moved onto it. Confidence below `reject_below` marks the object `rejected`.
+fitting) is reused, unless its confidence is under `FitConfig.retry_below`: then it is
+refitted with `retries` and the lower cost kept. An upright fit whose lowest point is
+within `snap_to_table` of the table is moved onto it. Confidence below `reject_below`
+marks the object `rejected`.
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ class FitStage:
     seed: int = 0
     reject_below: float = 0.1
     snap_to_table: float = 0.05
+    retries: int = 0  # FitConfig.retries: refits of a low-confidence fit
     models: dict = field(default_factory=dict)  # category -> CategoryModel (run cache)
     name: str = "fit"
 
@@ -71,16 +74,21 @@ class FitStage:
         k = next((i for i, o in enumerate(state.objects) if o.id == obj.id), 0)
         det = state.detections[k] if k < len(state.detections) else None
         fit = getattr(det, "fit", None) if not state.fused else None
+        cfg = FitConfig(
+            preset=self.preset,
+            upright=state.table is not None,
+            up=None if state.table is None else np.asarray(state.table.normal, np.float64),
+            camera=None if state.fused or state.camera is None else state.camera,
+            device=self.device,
+            seed=self.seed + k,
+            retries=self.retries,
+        )
         if fit is None or fit.category != obj.label:
-            cfg = FitConfig(
-                preset=self.preset,
-                upright=state.table is not None,
-                up=None if state.table is None else np.asarray(state.table.normal, np.float64),
-                camera=None if state.fused or state.camera is None else state.camera,
-                device=self.device,
-                seed=self.seed + k,
-            )
             fit = fit_shape(self.model(obj.label), obj.cloud, cfg)
+        elif self.retries and fit.confidence < cfg.retry_below:
+            # the detector's fit, unsure: refit with retries, keep the lower cost
+            again = fit_shape(self.model(obj.label), obj.cloud, cfg)
+            fit = again if again.cost < fit.cost else fit
         if state.table is not None:
             fit = rest_on_table(fit, state.table, self.snap_to_table)
         if not np.isfinite(fit.confidence) or fit.confidence < self.reject_below:
@@ -100,4 +108,5 @@ def build(config: PipelineConfig) -> FitStage:
         seed=config.seed,
         reject_below=config.reject_below,
         snap_to_table=config.snap_to_table,
+        retries=config.fit_retries,
     )

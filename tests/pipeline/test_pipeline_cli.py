@@ -20,7 +20,7 @@ def test_help_lists_every_flag(capsys):
         "--detector", "--categories", "--rrd", "--spawn", "--connect", "--mcap",
         "--annotations", "--export-meshes", "--start", "--end", "--every", "--max-frames",
         "--device", "--seed", "--quiet", "--grasp-demos", "--place-demos", "--camera",
-        "--color-topic", "--depth-topic", "--info-topic", "--reject-below",
+        "--color-topic", "--depth-topic", "--info-topic", "--reject-below", "--fit-retries",
     ):  # fmt: skip
         assert flag in out, flag
 

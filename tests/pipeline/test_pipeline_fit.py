@@ -60,3 +60,11 @@ def test_unknown_label_is_rejected_with_reason():
     state = FrameState(frame=frame, table=TABLE, objects=(obj,))
     (out,) = FitStage().run(state).objects
     assert out.status == "rejected" and "no category model" in out.reason
+
+
+def test_fit_retries_reach_the_stage():
+    from pipeline.run import PipelineConfig
+    from pipeline.stages.fit import build
+
+    assert build(PipelineConfig()).retries == 0
+    assert build(PipelineConfig(fit_retries=2)).retries == 2

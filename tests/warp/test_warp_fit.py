@@ -1,5 +1,7 @@
 """Fitting shape and pose to partial views of procedural mugs."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -87,6 +89,30 @@ def test_bad_options(small_mug_model):
         fit_shape(small_mug_model, pts, FitConfig(preset="fast"))
     with pytest.raises(WarpError, match="up"):
         fit_shape(small_mug_model, pts, FitConfig(up=(0, 0, 0)))
+    with pytest.raises(WarpError, match="retries"):
+        fit_shape(small_mug_model, pts, FitConfig(retries=-1))
+
+
+def test_retries_refit_unsure_fits_and_keep_the_lowest_cost(small_mug_model):
+    """A cloud no mug explains (a flat plate) fits unsure: with retries the result is the
+    lowest-cost of several restarts' searches, never worse than the single fit; a fit
+    at or above `retry_below` is not refitted."""
+    rng = np.random.default_rng(0)
+    plate = np.c_[rng.uniform(-0.1, 0.1, (800, 2)), rng.normal(0, 0.001, 800)]
+    base = FitConfig(up=(0, 0, 1), seed=2, polish=False)
+    single = fit_shape(small_mug_model, plate, base)
+    assert single.confidence < 0.5
+    retried = fit_shape(small_mug_model, plate, replace(base, retries=2, retry_below=1.01))
+    assert retried.cost <= single.cost
+    never = fit_shape(small_mug_model, plate, replace(base, retries=2, retry_below=0.0))
+    assert never.cost == single.cost and np.array_equal(never.points, single.points)
+    # the retries search elsewhere: over several seeds some retried fit differs
+    costs = {
+        fit_shape(small_mug_model, plate, replace(base, seed=s, retries=1, retry_below=1.01)).cost
+        != fit_shape(small_mug_model, plate, replace(base, seed=s)).cost
+        for s in range(3)
+    }
+    assert True in costs
 
 
 @pytest.mark.slow
@@ -120,3 +146,36 @@ def test_round_models_fit_one_scale_for_x_and_y(posed_view):
     assert free.scale[0] != free.scale[1]
     width = float(np.ptp(tied.points_object[:, 0]))
     assert abs(width - float(bottle.extents[0])) < 0.01
+
+
+@pytest.mark.slow
+def test_turns_about_up_bring_back_a_handle_turned_away(small_mug_model, mug_meshes, posed_view):
+    """The end of an SE(3) fit (`_turns_about_up`): started from the right body with the
+    handle turned 180 degrees about the mug's axis, it comes back to the right side."""
+    import torch
+
+    from warp import fit as F
+    from warp.fit_visibility import build_free_space
+
+    def angle(Ra, Rb):  # full rotation between two frames, degrees
+        c = (np.trace(np.asarray(Ra).T @ np.asarray(Rb)) - 1.0) / 2.0
+        return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+    posed, T, cam, pts = posed_view(mug_meshes[4], yaw=0.7)
+    cfg = FitConfig(camera=cam, seed=0)
+    good = fit_shape(small_mug_model, pts, cfg)
+    assert angle(good.T_world_object[:3, :3], T[:3, :3]) < 15.0
+    origin = pts.mean(0)
+    obs = (pts - origin).astype(np.float32)
+    prob = F._Problem(small_mug_model, obs, cfg, None)
+    prob.free = build_free_space(obs, cam - origin)
+    flip = np.diag([-1.0, -1.0, 1.0, 1.0])  # 180 deg about the object's z
+    T0 = good.T_world_object @ flip
+    T0[:3, 3] -= origin
+    init = replace(good, T_world_object=T0)
+    R0 = torch.as_tensor(T0[None, :3, :3], dtype=torch.float32)
+    p = F._init_params(prob, R0, replace(cfg, init=init), False, init)
+    turned = F._turns_about_up(prob, p, cfg, torch.Generator().manual_seed(0))
+    R = prob.rotations(turned)[0].double().numpy()
+    assert angle(R, T[:3, :3]) < 15.0
+    assert angle(T0[:3, :3], T[:3, :3]) > 150.0  # it started wrong
