@@ -329,26 +329,25 @@ def fit_shape(
     cfg = config
     if cfg.retries < 0:
         raise WarpError(f"retries must be >= 0, got {cfg.retries}")
-    best = _fit_once(model, points, cfg, int(cfg.seed))
+    prob, cfg_i, origin, upright, R_up = _setup(model, points, cfg)
+    best = _search(model, prob, cfg_i, origin, upright, R_up, int(cfg.seed))
     for i in range(1, cfg.retries + 1):
         if not best.confidence < cfg.retry_below:  # also stops on a NaN confidence
             break
-        again = _fit_once(model, points, cfg, int(cfg.seed) + 1000 * i)
+        again = _search(model, prob, cfg_i, origin, upright, R_up, int(cfg.seed) + 1000 * i)
         if again.cost < best.cost:
             best = again
     return replace(best, seconds=time.perf_counter() - t0)
 
 
-def _fit_once(
-    model: CategoryModel, points: np.ndarray, cfg: FitConfig, search_seed: int
-) -> ShapeFit:
-    """One fit; `search_seed` seeds the restarts, `cfg.seed` the observed-point subsample."""
-    t0 = time.perf_counter()
+def _setup(model: CategoryModel, points: np.ndarray, cfg: FitConfig):
+    """Checks and the problem shared by every search of one fit: the observed subsample
+    (seeded by `cfg.seed`), centred on its centroid, the up rotation, the warm start in
+    the centred frame and the free space seen by the camera."""
     if cfg.preset not in PRESETS:
         raise WarpError(f"unknown fit preset {cfg.preset!r} (choose {' or '.join(PRESETS)})")
     paper = cfg.preset == "paper"
     pts = _validate_points(points)
-    gen = torch.Generator().manual_seed(search_seed)
     rng = np.random.default_rng(cfg.seed)
     if not paper and len(pts) > cfg.max_points:
         pts = pts[np.sort(rng.choice(len(pts), cfg.max_points, replace=False))]
@@ -381,13 +380,20 @@ def _fit_once(
         if cam.shape != (3,) or not np.isfinite(cam).all():
             raise WarpError(f"camera centre must be 3 finite numbers, got {cfg.camera!r}")
         prob.free = build_free_space(obs, cam - origin, device=cfg.device)
+    return prob, replace(cfg, init=init), origin, upright, R_up
+
+
+def _search(model, prob, cfg, origin, upright, R_up, search_seed: int) -> ShapeFit:
+    """One search over restarts seeded by `search_seed` (`cfg` holds the centred warm start)."""
+    t0 = time.perf_counter()
+    paper = cfg.preset == "paper"
+    gen = torch.Generator().manual_seed(search_seed)
     R0 = _start_rotations(cfg, upright, R_up, paper, gen).to(prob.dev)
-    cfg_i = replace(cfg, init=init)
     if paper:
-        p = _fit_paper(prob, R0, cfg_i, upright, gen)
+        p = _fit_paper(prob, R0, cfg, upright, gen)
     else:
-        p = _fit_default(prob, R0, cfg_i, upright, gen)
-    return _result(model, prob, p, cfg_i, paper, origin, time.perf_counter() - t0)
+        p = _fit_default(prob, R0, cfg, upright, gen)
+    return _result(model, prob, p, cfg, paper, origin, time.perf_counter() - t0)
 
 
 def _fit_paper(prob, R0, cfg, upright, gen) -> _Params:
@@ -475,13 +481,7 @@ def _turns_about_up(prob: _Problem, p: _Params, cfg: FitConfig, gen) -> _Params:
     with torch.no_grad():
         R = prob.rotations(p)[0]
         c = prob.object_points(p, None)[0].mean(0)
-        turns = []
-        for k in range(4):
-            a = k * math.pi / 2
-            ca, sa = math.cos(a), math.sin(a)
-            Rz = torch.tensor([[ca, -sa, 0.0], [sa, ca, 0.0], [0.0, 0.0, 1.0]], device=prob.dev)
-            turns.append(R @ Rz)
-        Rt = torch.stack(turns)  # (4,3,3)
+        Rt = R @ rot_z(torch.arange(4, device=prob.dev) * (math.pi / 2))  # (4,3,3)
         q = p.select(torch.zeros(4, dtype=torch.long, device=prob.dev))
         q.r6 = Rt[:, :2, :].clone()
         q.t = p.t.expand(4, 3) + (R @ c)[None] - Rt @ c

@@ -261,10 +261,13 @@ def place(
     from warp.errors import WarpError
     from warp.interaction import PlaceDemo, PlaceDemoConfig
     from warp.interaction.fits import fit_object, object_points
+    from warp.interaction.place import RELEASES
     from warp.model import load_model
 
-    if release not in ("drop", "hang"):
-        raise WarpError(f"iw demo place: --release must be drop or hang, not {release!r}")
+    if release not in RELEASES:
+        raise WarpError(
+            f"iw demo place: --release must be {' or '.join(RELEASES)}, not {release!r}"
+        )
     cm, pm = load_model(child), load_model(parent)
     initial = None
     if from_recording is not None:

@@ -30,6 +30,7 @@ from warp.raycast import occupied, raycasting_scene
 from warp.results import Placement, ShapeFit
 
 DEFAULT_LIFT = 0.005  # m, release height when a demo does not set its own
+RELEASES = ("drop", "hang")  # metadata["release"]: set down and lifted, or hung at rest
 
 
 @dataclass(frozen=True)
@@ -221,8 +222,8 @@ class PlaceDemo:
         """Build from a validated `warp.demo_io.DemoFile`."""
         a, m = f.arrays, f.meta
         meta = dict(m.get("metadata") or {})
-        if meta.get("release", "drop") not in ("drop", "hang"):
-            raise WarpError(f"unknown release {meta['release']!r} (drop or hang)")
+        if meta.get("release", "drop") not in RELEASES:
+            raise WarpError(f"unknown release {meta['release']!r} ({' or '.join(RELEASES)})")
         return cls(
             name=m["name"],
             child_category=m["child_category"],
