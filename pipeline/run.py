@@ -45,7 +45,7 @@ class PipelineConfig:
     reject_below: float = 0.1
     fit_preset: str = "default"
     # refits of a fit under 0.5 confidence (`FitConfig.retries`): off by default, as each
-    # costs a full fit (measured: 4.5 -> 9.1 s/frame on the synthetic scene with 2)
+    # costs a full fit (measured: 5.1-5.4 -> 9.1 s/frame on the synthetic scene with 2)
     fit_retries: int = 0
     grasps: bool = True
     grasp_demos_dir: Path | None = None
