@@ -11,7 +11,8 @@ the scene to 4 mm first). A placement transfer is
 `PlaceDemo.transfer(..., resolve=False)`: re-anchoring the virtual points and Kabsch;
 `with_resolve` is the default transfer, which also pushes the child out of the fitted
 parent (ray-casting occupancy test, closest points for the points inside) and
-lifts it 5 mm (ours, not the paper's).
+lifts it 5 mm (ours, not the paper's); `with_parent_cloud` also hands it an observed
+parent cloud of `--cloud-points` points, on which a hung release measures its rod.
 
 Targets: grasp <= 5 ms, placement <= 2 ms (paper: 10 ms and 3 ms).
 
@@ -110,7 +111,7 @@ def main(argv: list[str] | None = None) -> int:
         elif isinstance(demo, PlaceDemo):
             cm, pm = model(demo.child_category), model(demo.parent_category)
             pairs = [(random_fit(cm, rng), random_fit(pm, rng)) for _ in range(args.repeats)]
-            times, times_resolve = [], []
+            times, times_resolve, times_cloud = [], [], []
             for child, parent in pairs:
                 t0 = time.perf_counter()
                 demo.transfer(child, parent, resolve=False, lift=0.0)  # the paper's method
@@ -118,7 +119,17 @@ def main(argv: list[str] | None = None) -> int:
                 t0 = time.perf_counter()
                 demo.transfer(child, parent)  # default: + penetration resolve and lift (ours)
                 times_resolve.append(time.perf_counter() - t0)
-            results["placement"][demo.name] = {**stats(times), "with_resolve": stats(times_resolve)}
+                idx = rng.choice(len(parent.points), size=args.cloud_points)
+                cloud = parent.points[idx] + rng.normal(scale=1e-3, size=(args.cloud_points, 3))
+                cloud = cloud.astype(np.float32)
+                t0 = time.perf_counter()
+                demo.transfer(child, parent, parent_cloud=cloud)  # + the hang's rod measured
+                times_cloud.append(time.perf_counter() - t0)
+            results["placement"][demo.name] = {
+                **stats(times),
+                "with_resolve": stats(times_resolve),
+                "with_parent_cloud": stats(times_cloud),
+            }
         print(f"{demo.name}: {stats(times)['median_ms']:.2f} ms median", file=sys.stderr)
 
     all_g = [v["median_ms"] for v in results["grasp"].values()]

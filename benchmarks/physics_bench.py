@@ -197,6 +197,46 @@ def fit(model, cloud, camera, upright: bool, seed: int, retries: int = FIT_RETRI
     return fit_shape(model, cloud, cfg)
 
 
+def holdout_model(category: str, train: list[Path], y_up: bool, cache: Path | None, seed: int = 0):
+    """A category model learned (as the shipped ones, `warp.build_models`) from the mesh
+    files `train`, each sized to the middle of the category's real range: the paper's
+    protocol, where models come from training instances of the test set's own family.
+    Cached under `cache` by the training files' contents and the learning settings."""
+    import hashlib
+
+    from warp.build_models import ROUND, SHIPPED_CONFIG
+    from warp.learn import learn_category
+    from warp.model import load_model
+
+    h = hashlib.sha256(f"{category}|{y_up}|{seed}|{SHIPPED_CONFIG}|{SIZES[category]}".encode())
+    for f in sorted(train):
+        h.update(f.name.encode() + f.read_bytes())
+    path = cache / f"{category}-{h.hexdigest()[:16]}.npz" if cache else None
+    if path is not None and path.is_file():
+        return load_model(path)
+    quantity, lo, hi = SIZES[category]
+    meshes = []
+    for f in train:
+        m = canonical(load_raw(f, y_up))
+        ext = m.extents
+        m.apply_scale(0.5 * (lo + hi) / float(ext[2] if quantity == "height" else max(ext[:2])))
+        meshes.append(canonical(m))
+    model = learn_category(
+        meshes,
+        category=category,
+        seed=seed,
+        names=[str(f) for f in train],
+        progress=False,
+        config=SHIPPED_CONFIG,
+    )
+    meta = dict(model.metadata, source="physics_bench --holdout", round=category in ROUND)
+    model = dataclasses.replace(model, metadata=meta)
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        model.save(path)
+    return model
+
+
 # -------------------------------------------------------------------------------- trials
 def placement_trial(task, condition, k, ctx) -> dict:
     from warp.physics import check_placement, rndf_settings
@@ -228,16 +268,12 @@ def placement_trial(task, condition, k, ctx) -> dict:
     try:
         cloud_c, cam_c = observe(child, T_child, rng, ctx.noise)
         cloud_p, cam_p = observe(parent, T_parent, rng, ctx.noise)
-        fit_c = fit(
-            ctx.model(task.child),
-            cloud_c,
-            cam_c,
-            condition == "upright",
-            ctx.seed + k,
-            ctx.fit_retries,
-        )
-        fit_p = fit(ctx.model(task.parent), cloud_p, cam_p, True, ctx.seed + k, ctx.fit_retries)
-        placement = ctx.place_demo(task.demo).transfer(fit_c, fit_p, **ctx.transfer_options)
+        model_c = ctx.trial_model(task.child, task.child, fc)
+        model_p = ctx.trial_model(task.parent, task.parent_folder, fp)
+        fit_c = fit(model_c, cloud_c, cam_c, condition == "upright", ctx.seed + k, ctx.fit_retries)
+        fit_p = fit(model_p, cloud_p, cam_p, True, ctx.seed + k, ctx.fit_retries)
+        demo = ctx.trial_place_demo(task, model_c, model_p)
+        placement = demo.transfer(fit_c, fit_p, parent_cloud=cloud_p, **ctx.transfer_options)
     except Exception as exc:  # a failed fit or transfer is a failed trial, with its reason
         why = f"perception: {type(exc).__name__}: {exc}"
         extra = {"rndf_success": False, "rndf_reason": why} if len(ctx.judges) > 1 else {}
@@ -271,10 +307,16 @@ def grasp_trial(category, k, ctx) -> dict:
     rec = {"category": category, "trial": k, "object": f.name}
     try:
         cloud, cam = observe(mesh, T_obj, rng, ctx.noise)
-        fitted = fit(ctx.model(category), cloud, cam, True, ctx.seed + k, ctx.fit_retries)
+        model = ctx.trial_model(category, category, f)
+        fitted = fit(model, cloud, cam, True, ctx.seed + k, ctx.fit_retries)
         up = np.array([0.0, 0.0, 1.0])
         grasps = rank_grasps(
-            ctx.grasp_demos(category), fitted, ctx.gripper, cloud=cloud, up=up, table=(up, 0.0)
+            ctx.trial_grasp_demos(category, model),
+            fitted,
+            ctx.gripper,
+            cloud=cloud,
+            up=up,
+            table=(up, 0.0),
         )
     except Exception as exc:
         return {**rec, "success": False, "reason": f"perception: {type(exc).__name__}: {exc}"}
@@ -331,6 +373,11 @@ class Context:
         self._models: dict = {}
         self._demos = None
         self.demos_rebuilt = False
+        self.holdout = frozenset(args.holdout)
+        self.holdout_cache = args.cache / "holdout" if args.cache else None
+        self.holdout_seconds = 0.0  # learning the held-out models (not cached ones)
+        self._held: dict = {}  # (category, test file) -> model
+        self._held_demos: dict = {}  # (demo name, fingerprints) -> demo
 
     def raw(self, path: Path, y_up: bool) -> trimesh.Trimesh:
         if path not in self._raw:
@@ -344,6 +391,49 @@ class Context:
             src = category if self.models_dir is None else self.models_dir / f"{category}.npz"
             self._models[category] = load_model(src)
         return self._models[category]
+
+    def trial_model(self, category: str, folder: str, test: Path):
+        """The model a trial fits `category` with: the shipped (or `--models`) one, or,
+        for a `--holdout` category, one learned from every other mesh of its folder."""
+        if category not in self.holdout:
+            return self.model(category)
+        key = (category, test)
+        if key not in self._held:
+            train = [f for f in self.files[folder] if f != test]
+            if len(train) < 3:
+                raise SystemExit(
+                    f"physics_bench: error: --holdout {category} needs >= 4 meshes in "
+                    f"{folder}/, found {len(train) + 1}"
+                )
+            t0 = time.perf_counter()
+            self._held[key] = holdout_model(category, train, folder in Y_UP, self.holdout_cache)
+            self.holdout_seconds += time.perf_counter() - t0
+        return self._held[key]
+
+    def trial_place_demo(self, task: Task, child_model, parent_model):
+        """The task's demo; re-recorded on the trial's models when one is held out."""
+        if child_model is self.model(task.child) and parent_model is self.model(task.parent):
+            return self.place_demo(task.demo)
+        from warp.build_demos import PLACEMENTS, model_fingerprint, place_demo
+
+        key = (task.demo, model_fingerprint(child_model), model_fingerprint(parent_model))
+        if key not in self._held_demos:
+            spec = next(p for p in PLACEMENTS if p.name == task.demo)
+            self._held_demos[key] = place_demo(spec, child_model, parent_model)
+        return self._held_demos[key]
+
+    def trial_grasp_demos(self, category: str, model) -> list:
+        """The category's grasp demos; re-recorded on a held-out model."""
+        if model is self.model(category):
+            return self.grasp_demos(category)
+        from warp.build_demos import GRASPS, grasp_demo, model_fingerprint
+
+        key = (category, model_fingerprint(model))
+        if key not in self._held_demos:
+            self._held_demos[key] = [
+                grasp_demo(g, model, self.gripper) for g in GRASPS if g.category == category
+            ]
+        return self._held_demos[key]
 
     def demos(self) -> list:
         """The demos; shipped ones are rebuilt (same code, `warp.build_demos`) into a
@@ -446,6 +536,8 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
             "conditions": list(args.conditions),
             "judge": args.judge,
             "fit_retries": args.fit_retries,
+            "holdout": sorted(args.holdout),
+            "holdout_learning_seconds": round(ctx.holdout_seconds, 1),
         },
         "seconds": round(seconds, 1),
         "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}",
@@ -502,6 +594,15 @@ def parse(argv=None):
         help="refits of a fit under 0.5 confidence (FitConfig.retries)",
     )
     ap.add_argument("--demos", type=Path, default=None, help="demo folder (default: shipped)")
+    ap.add_argument(
+        "--holdout",
+        default="",
+        metavar="CATEGORIES",
+        help="comma-separated model categories (of " + ", ".join(SIZES) + ") learned per "
+        "trial from the other meshes of their folder, leaving the one under test out (the "
+        "paper's protocol: models from training instances of the same family); their demos "
+        "are re-recorded on those models. Default: none (the --models / shipped ones)",
+    )
     ap.add_argument("--gripper", default="panda")
     ap.add_argument("--cache", type=Path, default=None, help="V-HACD cache folder")
     ap.add_argument("--tasks", default=",".join(t.name for t in TASKS))
@@ -553,6 +654,9 @@ def parse(argv=None):
     args.conditions = [c for c in args.conditions.split(",") if c]
     if any(c not in CONDITIONS for c in args.conditions):
         ap.error(f"conditions must be among {', '.join(CONDITIONS)}")
+    args.holdout = [c for c in args.holdout.split(",") if c]
+    if any(c not in SIZES for c in args.holdout):
+        ap.error(f"--holdout categories must be among {', '.join(SIZES)}")
     args.grasp = [c for c in args.grasp.split(",") if c]
     if any(c not in GRASP_CATEGORIES for c in args.grasp):
         ap.error(f"grasp categories must be among {', '.join(GRASP_CATEGORIES)}")
@@ -571,10 +675,12 @@ def combine(paths: list[Path]) -> dict:
     for p, r in zip(paths, runs, strict=True):
         if r.get("format") != FORMAT:
             raise SystemExit(f"physics_bench: error: {p} is not a {FORMAT} result")
-    keys = ("seed", "trials", "judge", "noise", "placement", "models", "demos", "meshes")
+    keys = ("seed", "trials", "judge", "noise", "placement", "models", "demos", "meshes", "holdout")
     for p, r in zip(paths[1:], runs[1:], strict=True):
         for k in keys:
-            if r["config"].get(k) != runs[0]["config"].get(k):
+            # runs from before --holdout existed held nothing out
+            default = [] if k == "holdout" else None
+            if r["config"].get(k, default) != runs[0]["config"].get(k, default):
                 raise SystemExit(f"physics_bench: error: {p} has another {k} than {paths[0]}")
     out = dict(runs[0])
     for section in ("placement", "placement_rndf", "grasp"):

@@ -341,25 +341,7 @@ def build(
     for spec in GRASPS:
         if only and spec.name not in only:
             continue
-        m = model(spec.category)
-        fit = canonical_fit(m)
-        T = spec.pose(fit, gripper, spec.opening)
-        demo = GraspDemo.from_fit(
-            fit,
-            gripper,
-            T,
-            spec.opening,
-            name=spec.name,
-            metadata={
-                "model_fingerprint": model_fingerprint(m),
-                "made_by": "warp.build_demos",
-                "priority": spec.priority,
-                "round": bool(m.metadata.get("round", False)),
-            },
-        )
-        check = demo.transfer(fit, gripper)
-        if np.linalg.norm(check.T_world_gripper[:3, 3] - T[:3, 3]) > 0.01:
-            raise WarpError(f"build_demos: {spec.name} does not reproduce its own pose")
+        demo = grasp_demo(spec, model(spec.category), gripper)
         written.append(demo.save(out / f"{spec.name}.npz"))
         if not quiet:
             print(
@@ -368,32 +350,58 @@ def build(
                 file=sys.stderr,
             )
     for spec in PLACEMENTS:
-        name = spec.name
-        if only and name not in only:
+        if only and spec.name not in only:
             continue
-        cm, pm = model(spec.child), model(spec.parent)
-        child, parent = spec.make(cm, pm)
-        demo = PlaceDemo.from_fits(
-            child,
-            parent,
-            initial_child_fit=initial_fit(cm),
-            name=name,
-            metadata={
-                "child_model_fingerprint": model_fingerprint(cm),
-                "parent_model_fingerprint": model_fingerprint(pm),
-                "release_lift": spec.release_lift,
-                "release": spec.release,
-                "made_by": "warp.build_demos",
-            },
-        )
-        written.append(demo.save(out / f"{name}.npz"))
+        demo = place_demo(spec, model(spec.child), model(spec.parent))
+        written.append(demo.save(out / f"{spec.name}.npz"))
         if not quiet:
             print(
-                f"{name}: {len(demo.parent_indices)} interaction points, self error "
+                f"{spec.name}: {len(demo.parent_indices)} interaction points, self error "
                 f"{demo.self_error * 1000:.2f} mm",
                 file=sys.stderr,
             )
     return written
+
+
+def grasp_demo(spec: GraspSpec, model: Any, gripper: Any) -> GraspDemo:
+    """One grasp demo recorded on `model`'s canonical shape (checked to reproduce itself)."""
+    fit = canonical_fit(model)
+    T = spec.pose(fit, gripper, spec.opening)
+    demo = GraspDemo.from_fit(
+        fit,
+        gripper,
+        T,
+        spec.opening,
+        name=spec.name,
+        metadata={
+            "model_fingerprint": model_fingerprint(model),
+            "made_by": "warp.build_demos",
+            "priority": spec.priority,
+            "round": bool(model.metadata.get("round", False)),
+        },
+    )
+    check = demo.transfer(fit, gripper)
+    if np.linalg.norm(check.T_world_gripper[:3, 3] - T[:3, 3]) > 0.01:
+        raise WarpError(f"build_demos: {spec.name} does not reproduce its own pose")
+    return demo
+
+
+def place_demo(spec: PlaceSpec, child_model: Any, parent_model: Any) -> PlaceDemo:
+    """One placement demo recorded on the two models' canonical shapes."""
+    child, parent = spec.make(child_model, parent_model)
+    return PlaceDemo.from_fits(
+        child,
+        parent,
+        initial_child_fit=initial_fit(child_model),
+        name=spec.name,
+        metadata={
+            "child_model_fingerprint": model_fingerprint(child_model),
+            "parent_model_fingerprint": model_fingerprint(parent_model),
+            "release_lift": spec.release_lift,
+            "release": spec.release,
+            "made_by": "warp.build_demos",
+        },
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -413,7 +421,16 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-__all__ = ["GRASPS", "PLACEMENTS", "GraspSpec", "PlaceSpec", "build", "model_fingerprint"]
+__all__ = [
+    "GRASPS",
+    "PLACEMENTS",
+    "GraspSpec",
+    "PlaceSpec",
+    "build",
+    "grasp_demo",
+    "model_fingerprint",
+    "place_demo",
+]
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -38,7 +38,13 @@ class PlacementStage:
                     continue
                 try:
                     out.append(
-                        demo.transfer(child.fit, parent.fit, child=child.id, parent=parent.id)
+                        demo.transfer(
+                            child.fit,
+                            parent.fit,
+                            child=child.id,
+                            parent=parent.id,
+                            parent_cloud=parent.cloud,  # a hung child's branch, as seen
+                        )
                     )
                 except WarpError:
                     continue  # demo made for another model: no placement for this pair

@@ -127,3 +127,127 @@ def test_shipped_hang_releases_the_mug_at_rest_and_threaded(models) -> None:
             moved[:3, 3] += dz * up
             assert _collides(mug, moved, tree), "the branch does not thread the handle"
     assert np.median(beside) > 0.02, "the demo's own poses are already at rest"
+
+
+def _seen_rod(rng, centre, axis, radius, n=400, noise=0.001, camera=(0.0, -1.0, 0.5)):
+    """Points on the half of a rod's surface that faces `camera` (a direction), noisy."""
+    axis = axis / np.linalg.norm(axis)
+    e1 = np.cross(axis, [0.0, 0.0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    t = rng.uniform(-0.03, 0.03, n * 2)
+    phi = rng.uniform(0, 2 * np.pi, n * 2)
+    normal = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+    facing = normal @ np.asarray(camera) > 0
+    p = centre + t[:, None] * axis + radius * normal
+    return (p[facing] + rng.normal(scale=noise, size=(facing.sum(), 3)))[:n]
+
+
+def test_measure_rod_finds_the_seen_branch() -> None:
+    """Half a rod seen with 1 mm noise: from a fitted axis 8 mm and 17 degrees off, the
+    measured axis is within 1.5 mm and 3 degrees of the true one and its radius within
+    1.5 mm; without a rod (a flat patch) or with too few points nothing is measured."""
+    from warp.interaction.hang import measure_rod, rod_correction
+
+    rng = np.random.default_rng(2)
+    for _ in range(10):
+        true_axis = np.array([np.cos(0.4), 0.0, np.sin(0.4)])
+        true_axis = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix() @ true_axis
+        centre = rng.uniform(-0.2, 0.2, 3)
+        radius = rng.uniform(0.004, 0.008)
+        seen = _seen_rod(rng, centre, true_axis, radius)
+        off = np.cross(true_axis, [0.0, 0.0, 1.0])
+        off /= np.linalg.norm(off)
+        fitted_axis = Rotation.from_rotvec(0.3 * off).as_matrix() @ true_axis
+        fitted_centre = centre + 0.008 * np.cross(true_axis, off)
+        rod = measure_rod(seen, fitted_centre, fitted_axis)
+        assert rod is not None
+        d = rod.centre - centre
+        assert np.linalg.norm(d - (d @ true_axis) * true_axis) < 0.0015
+        assert np.degrees(np.arccos(min(1.0, rod.axis @ true_axis))) < 3.0
+        assert abs(rod.radius - radius) < 0.0015
+        # the correction carries the fitted axis onto the measured one
+        M = rod_correction(fitted_centre, fitted_axis, rod)
+        c = M[:3, :3] @ fitted_centre + M[:3, 3]
+        q = c - rod.centre
+        assert np.linalg.norm(q - (q @ rod.axis) * rod.axis) < 1e-9
+        np.testing.assert_allclose(M[:3, :3] @ fitted_axis, rod.axis, atol=1e-9)
+    flat = np.c_[rng.uniform(-0.03, 0.03, (400, 2)), rng.normal(scale=0.001, size=400)]
+    assert measure_rod(flat, np.zeros(3), np.array([1.0, 0.0, 0.0])) is None
+    assert measure_rod(seen[:10], fitted_centre, fitted_axis) is None
+
+
+def test_hang_release_follows_the_observed_branch(models) -> None:
+    """The real branch 10 mm off the fitted one, towards the mug's body (half of it seen,
+    1 mm noise): given those points the hung mug moves 7-13 mm, and its fitted points
+    keep clear of the seen rod, which they cut into when released on the fitted tree."""
+    demo = next(d for d in place_demos() if d.name == "mug_on_tree")
+    mug = canonical_fit(models["mug"], _pose(0.3, (0.0, -0.2)))
+    tree = canonical_fit(models["tree"], _pose(-0.5, (0.0, 0.25)))
+    centre, axis = support_axis(tree.points[demo.parent_indices].astype(np.float64))
+    on_fit = demo.transfer(mug, tree).T_world_child
+    # the real branch is nearer the mug's body (where single-view fits' errors make the
+    # benchmark's mugs cut into it)
+    body = transform_points(on_fit, mug.mesh("object").center_mass[None])[0] - centre
+    side = body - (body @ axis) * axis
+    side /= np.linalg.norm(side)
+    real_centre, radius = centre + 0.01 * side, 0.005
+    seen = _seen_rod(np.random.default_rng(0), real_centre, axis, radius, camera=-side)
+
+    def cuts(T: np.ndarray) -> bool:
+        p = transform_points(T, mug.points_object.astype(np.float64)) - real_centre
+        along = p @ axis
+        across = np.linalg.norm(p - np.outer(along, axis), axis=1)
+        return bool(((np.abs(along) < 0.025) & (across < radius)).any())
+
+    on_seen = demo.transfer(mug, tree, parent_cloud=seen).T_world_child
+    assert cuts(on_fit), "the test's rod does not block the release on the fit"
+    assert not cuts(on_seen)
+    assert 0.007 < np.linalg.norm(on_seen[:3, 3] - on_fit[:3, 3]) < 0.013
+    assert np.degrees(Rotation.from_matrix(on_seen[:3, :3] @ on_fit[:3, :3].T).magnitude()) < 3
+
+
+def _pose(yaw: float, xy) -> np.ndarray:
+    T = np.eye(4)
+    T[:3, :3] = Rotation.from_euler("z", yaw).as_matrix()
+    T[:2, 3] = xy
+    return T
+
+
+def test_placement_stage_measures_the_branch_on_the_trees_cloud(models) -> None:
+    """`iw process` hands the tree's cleaned cloud to the hung release."""
+    from pipeline.stages import FrameState
+    from pipeline.stages.placements import PlacementStage
+    from pipeline.types import ObjectResult
+    from recordings.frame import Frame
+
+    demo = next(d for d in place_demos() if d.name == "mug_on_tree")
+    mug = canonical_fit(models["mug"], _pose(0.3, (0.0, -0.2)))
+    tree = canonical_fit(models["tree"], _pose(-0.5, (0.0, 0.25)))
+    centre, axis = support_axis(tree.points[demo.parent_indices].astype(np.float64))
+    on_fit = demo.transfer(mug, tree).T_world_child
+    body = transform_points(on_fit, mug.mesh("object").center_mass[None])[0] - centre
+    side = body - (body @ axis) * axis
+    side /= np.linalg.norm(side)
+    seen = _seen_rod(np.random.default_rng(1), centre + 0.01 * side, axis, 0.005, camera=-side)
+
+    def obj(oid, fit, cloud):
+        return ObjectResult(
+            id=oid,
+            label=fit.category,
+            score=1.0,
+            box_xyxy=np.zeros(4, np.float32),
+            mask=None,
+            cloud_raw=None,
+            cloud=cloud.astype(np.float32),
+            fit=fit,
+        )
+
+    frame = Frame(t_ns=0, color=np.zeros((4, 4, 3), np.uint8), depth=np.zeros((4, 4)), K=np.eye(3))
+    state = FrameState(
+        frame=frame, objects=(obj("mug_0", mug, mug.points), obj("tree_1", tree, seen))
+    )
+    (placed,) = PlacementStage(demos={("mug", "tree"): demo}).run(state).placements
+    expected = demo.transfer(mug, tree, parent_cloud=seen.astype(np.float32)).T_world_child
+    np.testing.assert_allclose(placed.T_world_child, expected, atol=1e-9)
+    assert np.linalg.norm(placed.T_world_child[:3, 3] - on_fit[:3, 3]) > 0.007

@@ -14,8 +14,11 @@ the most room for the fits' errors. Ours, not in the paper; measured in
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from scipy import ndimage
+from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from warp.kabsch import transform_points
@@ -37,6 +40,124 @@ def support_axis(
     if s[0] < min_ratio * s[1]:
         return None
     return c, vt[0]
+
+
+@dataclass(frozen=True)
+class Rod:
+    """A measured cylinder: a point on its axis, the unit axis, and its radius (m)."""
+
+    centre: np.ndarray  # (3,) float64, world
+    axis: np.ndarray  # (3,) float64, unit
+    radius: float
+    points: int  # observed points it was fitted to
+
+
+@dataclass(frozen=True)
+class RodConfig:
+    """Which observed points a rod is measured on, and when a measurement is believed.
+
+    Points are taken within `reach` of the fitted axis and `half_length` along it from
+    the fitted centre. A fit is rejected when fewer than `min_points` remain, or fewer
+    than `min_inliers` of them lie within 2.5 mm of the first fit, when its radius
+    ends within 0.5 mm of `radius_bounds`, its axis turns more than `max_turn` (rad) or
+    moves more than `max_shift` from the fitted one, or its median residual exceeds
+    `max_residual` (the sensor noise is about 1 mm)."""
+
+    reach: float = 0.025
+    half_length: float = 0.03
+    min_points: int = 30
+    radius_bounds: tuple[float, float] = (0.0015, 0.015)
+    max_turn: float = 0.6
+    max_shift: float = 0.03
+    max_residual: float = 0.0015
+    min_inliers: float = 0.7
+
+
+def measure_rod(
+    observed: np.ndarray, centre: np.ndarray, axis: np.ndarray, config: RodConfig = RodConfig()
+) -> Rod | None:
+    """The rod the observed points show near a fitted one (`centre`, unit `axis`), or None
+    when they do not show one clearly (see `RodConfig`). A robust (soft L1) least-squares
+    cylinder: offset across the axis, tilt and radius; one view sees about half of the
+    rod, enough to place its axis when the radius is fitted too."""
+    c0 = np.asarray(centre, dtype=np.float64)
+    a0 = np.asarray(axis, dtype=np.float64)
+    a0 = a0 / np.linalg.norm(a0)
+    p = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
+    d = p - c0
+    along = d @ a0
+    across = np.linalg.norm(d - np.outer(along, a0), axis=1)
+    p = p[(np.abs(along) < config.half_length) & (across < config.reach)]
+    if len(p) < config.min_points:
+        return None
+    e1 = np.cross(a0, [0.0, 0.0, 1.0])
+    if np.linalg.norm(e1) < 1e-6:
+        e1 = np.cross(a0, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(a0, e1)
+    lo, hi = config.radius_bounds
+
+    def line(x):
+        a = a0 + x[2] * e1 + x[3] * e2
+        return c0 + x[0] * e1 + x[1] * e2, a / np.linalg.norm(a)
+
+    def residual(x):
+        c, a = line(x)
+        q = p - c
+        return np.linalg.norm(q - np.outer(q @ a, a), axis=1) - x[4]
+
+    # one view sees an arc, which a wider cylinder further back also nearly fits: start
+    # from the fitted axis and from the points' centroid, with a thin, middle and thick
+    # radius, and keep the lowest robust cost
+    m = p.mean(axis=0) - c0
+    starts = [(0.0, 0.0), (float(m @ e1), float(m @ e2))]
+    bounds = ([-0.05, -0.05, -1.0, -1.0, lo], [0.05, 0.05, 1.0, 1.0, hi])
+    best = None
+    for u, v in starts:
+        for r0 in (lo + 0.15 * (hi - lo), 0.5 * (lo + hi), hi - 0.15 * (hi - lo)):
+            x0 = np.clip([u, v, 0.0, 0.0, r0], bounds[0], bounds[1])
+            fit = least_squares(residual, x0, bounds=bounds, loss="soft_l1", f_scale=0.002)
+            if best is None or fit.cost < best.cost:
+                best = fit
+    # then once more on the points within 2.5 mm of it: stray points (another part of
+    # the parent, mixed pixels) otherwise still pull a soft-L1 fit a few mm
+    keep = np.abs(residual(best.x)) < 0.0025
+    if keep.sum() < max(config.min_points, config.min_inliers * len(p)):
+        return None
+    p = p[keep]
+    x = least_squares(residual, best.x, bounds=bounds, loss="soft_l1", f_scale=0.002).x
+    c, a = line(x)
+    r = float(x[4])
+    turn = float(np.arccos(np.clip(abs(a @ a0), -1.0, 1.0)))
+    shift = float(np.hypot(x[0], x[1]))
+    if (
+        not lo + 5e-4 < r < hi - 5e-4
+        or turn > config.max_turn
+        or shift > config.max_shift
+        or float(np.median(np.abs(residual(x)))) > config.max_residual
+    ):
+        return None
+    return Rod(centre=c, axis=a * np.sign(a @ a0), radius=r, points=len(p))
+
+
+def rod_correction(centre: np.ndarray, axis: np.ndarray, rod: Rod) -> np.ndarray:
+    """(4, 4) rigid motion taking the fitted axis (`centre`, `axis`) onto the measured rod:
+    a turn about `centre`, then a shift across the axis."""
+    a0 = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
+    v = np.cross(a0, rod.axis)
+    angle = float(np.arctan2(np.linalg.norm(v), a0 @ rod.axis))
+    R = (
+        np.eye(3)
+        if angle < 1e-9
+        else Rotation.from_rotvec(v / np.linalg.norm(v) * angle).as_matrix()
+    )
+    c = np.asarray(centre, dtype=np.float64)
+    # nearest point of the rod's axis to the fitted centre
+    target = rod.centre + ((c - rod.centre) @ rod.axis) * rod.axis
+    M = np.eye(4)
+    M[:3, :3] = R
+    M[:3, 3] = target - R @ c
+    return M
 
 
 def rest_rotation(
@@ -75,6 +196,8 @@ def hang_release(
     step: float = 0.001,
     radius: float = 0.06,
     max_points: int = 1000,
+    observed: np.ndarray | None = None,
+    rod_config: RodConfig = RodConfig(),
 ) -> np.ndarray:
     """Where to let go of a hung child: `T_world_child` turned to its rest pose about
     the axis of the `support` points (world frame; the demo's warped parent points) and
@@ -83,13 +206,23 @@ def hang_release(
     the unmoved pose is in or next to), testing at most `max_points` points of each fit
     within `radius` of the support. Collisions are tested both ways on the fits (child
     points inside the fitted parent, parent points inside the fitted child) by
-    ray-parity occupancy, ~80x cheaper than signed distance. Returns the pose unchanged
-    when the support is not rod-like, and turned but unmoved when no offset is free."""
+    ray-parity occupancy, ~80x cheaper than signed distance. With the parent's
+    `observed` points (world), the rod measured on them (`measure_rod`) replaces the
+    fitted one: the child and the fitted parent move onto it first, and the measured
+    cylinder is an obstacle too. Returns the pose unchanged when the support is not
+    rod-like, and turned but unmoved when no offset is free."""
     T = np.asarray(T_world_child, dtype=np.float64)
     found = support_axis(support)
     if found is None:
         return T
     centre, axis = found
+    rod = None if observed is None else measure_rod(observed, centre, axis, rod_config)
+    M = np.eye(4)
+    if rod is not None:
+        M = rod_correction(centre, axis, rod)
+        T = M @ T
+        centre = transform_points(M, centre[None])[0]
+        axis = rod.axis
     up = np.asarray(parent_fit.T_world_object, dtype=np.float64)[:3, 2]
     mesh = child_fit.mesh("object")
     com = mesh.center_mass if mesh.is_watertight else np.asarray(child_fit.points_object).mean(0)
@@ -106,14 +239,23 @@ def hang_release(
     # both ways, only near the support: child points in the parent, parent points in the child
     child_pts = transform_points(T, np.asarray(child_fit.points_object, dtype=np.float64))
     child_pts = _thin(child_pts[np.linalg.norm(child_pts - centre, axis=1) < radius], max_points)
-    parent_pts = np.asarray(parent_fit.points, dtype=np.float64)
+    parent_pts = transform_points(M, np.asarray(parent_fit.points, dtype=np.float64))
     parent_pts = _thin(parent_pts[np.linalg.norm(parent_pts - centre, axis=1) < radius], max_points)
     hit = np.zeros(len(offsets), dtype=bool)
     if len(child_pts):
         q = (child_pts[None] + offsets[:, None]).reshape(-1, 3)
         parent_mesh = parent_fit.mesh("world")
+        parent_mesh.apply_transform(M)
         scene = raycasting_scene(parent_mesh.vertices, parent_mesh.faces)
         hit |= occupied(scene, q).reshape(len(offsets), -1).any(1)
+        if rod is not None:  # the measured rod, where it was seen
+            d = q - rod.centre
+            along = d @ rod.axis
+            near = np.linalg.norm(d - np.outer(along, rod.axis), axis=1) < rod.radius
+            inside = near & (
+                np.abs(along - (centre - rod.centre) @ rod.axis) < rod_config.half_length
+            )
+            hit |= inside.reshape(len(offsets), -1).any(1)
     if len(parent_pts):
         # moving the child by +o is moving the parent points by -o in the child's frame
         T_inv = np.linalg.inv(T)

@@ -136,6 +136,7 @@ class PlaceDemo:
         residual_scale: float = 0.01,
         resolve: bool = True,
         lift: float | None = None,
+        parent_cloud: np.ndarray | None = None,
     ) -> Placement:
         """Where to put the child relative to the parent (both fits in the world frame).
 
@@ -170,7 +171,13 @@ class PlaceDemo:
         rms = float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
         hang = resolve and self.metadata.get("release") == "hang"
         if hang:
-            T_world_child = hang_release(T_world_child, child_fit, parent_fit, target)
+            T_world_child = hang_release(
+                T_world_child,
+                child_fit,
+                parent_fit,
+                target,
+                observed=parent_cloud,
+            )
         elif resolve:
             T_world_child = resolve_penetration(T_world_child, child_fit, parent_fit)
         if lift is None:
