@@ -197,6 +197,21 @@ def fit(model, cloud, camera, upright: bool, seed: int, retries: int = FIT_RETRI
     return fit_shape(model, cloud, cfg)
 
 
+def handle_along_x(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """The mug turned about z so that its handle points along +x: the handle is what
+    reaches farthest from the axis through the centre of the (round) foot, which no
+    handle reaches down to."""
+    v = np.asarray(mesh.vertices)
+    foot = v[v[:, 2] < v[:, 2].min() + 0.03 * np.ptp(v[:, 2])]
+    axis = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+    off = v[:, :2] - axis
+    r = np.linalg.norm(off, axis=1)
+    d = off[r >= np.percentile(r, 97)].mean(axis=0)
+    m = mesh.copy()
+    m.apply_transform(trimesh.transformations.rotation_matrix(-np.arctan2(d[1], d[0]), [0, 0, 1]))
+    return m
+
+
 def holdout_model(category: str, train: list[Path], y_up: bool, cache: Path | None, seed: int = 0):
     """A category model learned (as the shipped ones, `warp.build_models`) from the mesh
     files `train`, each sized to the middle of the category's real range: the paper's
@@ -208,7 +223,9 @@ def holdout_model(category: str, train: list[Path], y_up: bool, cache: Path | No
     from warp.learn import learn_category
     from warp.model import load_model
 
-    h = hashlib.sha256(f"{category}|{y_up}|{seed}|{SHIPPED_CONFIG}|{SIZES[category]}".encode())
+    # the preparation's version too (3: mugs turned handle +x), so a change refreshes it
+    key = f"3|{category}|{y_up}|{seed}|{SHIPPED_CONFIG}|{SIZES[category]}"
+    h = hashlib.sha256(key.encode())
     for f in sorted(train):
         h.update(f.name.encode() + f.read_bytes())
     path = cache / f"{category}-{h.hexdigest()[:16]}.npz" if cache else None
@@ -218,6 +235,8 @@ def holdout_model(category: str, train: list[Path], y_up: bool, cache: Path | No
     meshes = []
     for f in train:
         m = canonical(load_raw(f, y_up))
+        if category == "mug":  # the project's mug frame: handle along +x (the demos need it)
+            m = canonical(handle_along_x(m))
         ext = m.extents
         m.apply_scale(0.5 * (lo + hi) / float(ext[2] if quantity == "height" else max(ext[:2])))
         meshes.append(canonical(m))

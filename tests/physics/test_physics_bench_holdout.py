@@ -85,3 +85,20 @@ def test_holdout_refuses_unknown_categories_and_small_folders(bench, meshes, tmp
     ctx = bench.Context(args)
     with pytest.raises(SystemExit, match="needs >= 4 meshes"):
         ctx.trial_model("tree", "tree_simple", ctx.files["tree_simple"][0])
+
+
+def test_held_out_mugs_are_turned_handle_along_x(bench) -> None:
+    """ShapeNet mugs have their handle along +y once Z is up; the held-out mug model
+    (and the demos re-recorded on it) need the project's frame, handle along +x."""
+    for seed in (3, 4, 5):
+        mug = make_mesh("mug", seed=seed)  # procedural: handle along +x
+        for yaw in (0.0, 1.2, np.pi / 2, -2.5):
+            c, s_ = np.cos(yaw), np.sin(yaw)
+            turned = mug.copy()
+            turned.apply_transform(
+                np.array([[c, -s_, 0, 0], [s_, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
+            )
+            back = bench.handle_along_x(turned)
+            # turned back: the untouched mug up to a shift (the estimate is within ~2 deg)
+            d = np.asarray(back.vertices) - np.asarray(mug.vertices)
+            assert np.abs(d - d.mean(axis=0)).max() < 0.002, (seed, yaw)
