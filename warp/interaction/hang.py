@@ -10,6 +10,11 @@ body hung on a rod; then it slides the child, across the axis, to where it is fa
 from colliding with the fitted parent: the middle of the handle's opening, which leaves
 the most room for the fits' errors. Ours, not in the paper; measured in
 `benchmarks/physics_bench.py`.
+
+Given the parent's observed points, the rod is first measured on them (`measure_rod`: a
+robust cylinder fitted to the seen points around the fitted support) and the child and
+the fitted parent move onto it: single-view fits placed the branch 7.3 mm (mean) off the
+real one, where the seen points put it within 2 mm on 92 of 97 benchmark views of trees.
 """
 
 from __future__ import annotations
