@@ -160,7 +160,8 @@ def test_measure_rod_finds_the_seen_branch() -> None:
         off /= np.linalg.norm(off)
         fitted_axis = Rotation.from_rotvec(0.3 * off).as_matrix() @ true_axis
         fitted_centre = centre + 0.008 * np.cross(true_axis, off)
-        rod = measure_rod(seen, fitted_centre, fitted_axis)
+        holes = np.full((20, 3), np.nan)  # depth holes left in the cloud are ignored
+        rod = measure_rod(np.vstack([seen, holes]), fitted_centre, fitted_axis)
         assert rod is not None
         d = rod.centre - centre
         assert np.linalg.norm(d - (d @ true_axis) * true_axis) < 0.0015

@@ -89,6 +89,7 @@ def measure_rod(
     a0 = np.asarray(axis, dtype=np.float64)
     a0 = a0 / np.linalg.norm(a0)
     p = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
+    p = p[np.isfinite(p).all(axis=1)]  # depth holes that reached the cloud as NaN
     d = p - c0
     along = d @ a0
     across = np.linalg.norm(d - np.outer(along, a0), axis=1)
