@@ -153,6 +153,36 @@ def pose(rz: float = 0.0, t: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> np
     return T
 
 
+def object_result(oid: str, fit: ShapeFit, cloud: np.ndarray | None = None, status: str = "ok"):
+    """A pipeline ObjectResult holding `fit`; its cleaned cloud is `cloud` (default: every
+    7th fitted point)."""
+    from pipeline.types import ObjectResult
+
+    return ObjectResult(
+        id=oid,
+        label=fit.category,
+        score=1.0,
+        box_xyxy=np.zeros(4, np.float32),
+        mask=None,
+        cloud_raw=None,
+        cloud=(fit.points[::7] if cloud is None else cloud).astype(np.float32),
+        fit=fit,
+        status=status,
+    )
+
+
+def blank_frame():
+    """A 4x4 black frame with no depth, for stages that only read the objects."""
+    from recordings.frame import Frame
+
+    return Frame(
+        t_ns=0,
+        color=np.zeros((4, 4, 3), np.uint8),
+        depth=np.zeros((4, 4), np.float32),
+        K=np.eye(3),
+    )
+
+
 @pytest.fixture()
 def shapes():
     """The helpers above, as one namespace (test modules may not import each other)."""
@@ -164,5 +194,7 @@ def shapes():
         tree_points = staticmethod(tree_points)
         make_fit = staticmethod(make_fit)
         pose = staticmethod(pose)
+        object_result = staticmethod(object_result)
+        blank_frame = staticmethod(blank_frame)
 
     return NS

@@ -178,77 +178,68 @@ def test_measure_rod_finds_the_seen_branch() -> None:
     assert measure_rod(seen[:10], fitted_centre, fitted_axis) is None
 
 
-def test_hang_release_follows_the_observed_branch(models) -> None:
-    """The real branch 10 mm off the fitted one, towards the mug's body (half of it seen,
-    1 mm noise): given those points the hung mug moves 7-13 mm, and its fitted points
-    keep clear of the seen rod, which they cut into when released on the fitted tree."""
+def _branch_towards_body(models, shapes, seed: int) -> dict:
+    """The shipped mug-on-tree demo on the canonical fits, released on the fitted tree,
+    and half of a real branch (5 mm radius, 1 mm noise) seen 10 mm off the fitted one,
+    towards the mug's body (where single-view fits' errors make the benchmark's mugs cut
+    into it)."""
     demo = next(d for d in place_demos() if d.name == "mug_on_tree")
-    mug = canonical_fit(models["mug"], _pose(0.3, (0.0, -0.2)))
-    tree = canonical_fit(models["tree"], _pose(-0.5, (0.0, 0.25)))
+    mug = canonical_fit(models["mug"], shapes.pose(0.3, (0.0, -0.2, 0.0)))
+    tree = canonical_fit(models["tree"], shapes.pose(-0.5, (0.0, 0.25, 0.0)))
     centre, axis = support_axis(tree.points[demo.parent_indices].astype(np.float64))
     on_fit = demo.transfer(mug, tree).T_world_child
-    # the real branch is nearer the mug's body (where single-view fits' errors make the
-    # benchmark's mugs cut into it)
     body = transform_points(on_fit, mug.mesh("object").center_mass[None])[0] - centre
     side = body - (body @ axis) * axis
     side /= np.linalg.norm(side)
     real_centre, radius = centre + 0.01 * side, 0.005
-    seen = _seen_rod(np.random.default_rng(0), real_centre, axis, radius, camera=-side)
+    seen = _seen_rod(np.random.default_rng(seed), real_centre, axis, radius, camera=-side)
+    return dict(
+        demo=demo,
+        mug=mug,
+        tree=tree,
+        on_fit=on_fit,
+        seen=seen,
+        centre=real_centre,
+        axis=axis,
+        radius=radius,
+    )
+
+
+def test_hang_release_follows_the_observed_branch(models, shapes) -> None:
+    """The real branch 10 mm off the fitted one, towards the mug's body (half of it seen,
+    1 mm noise): given those points the hung mug moves 7-13 mm, and its fitted points
+    keep clear of the seen rod, which they cut into when released on the fitted tree."""
+    b = _branch_towards_body(models, shapes, seed=0)
+    demo, mug, tree, on_fit, axis = b["demo"], b["mug"], b["tree"], b["on_fit"], b["axis"]
 
     def cuts(T: np.ndarray) -> bool:
-        p = transform_points(T, mug.points_object.astype(np.float64)) - real_centre
+        p = transform_points(T, mug.points_object.astype(np.float64)) - b["centre"]
         along = p @ axis
         across = np.linalg.norm(p - np.outer(along, axis), axis=1)
-        return bool(((np.abs(along) < 0.025) & (across < radius)).any())
+        return bool(((np.abs(along) < 0.025) & (across < b["radius"])).any())
 
-    on_seen = demo.transfer(mug, tree, parent_cloud=seen).T_world_child
+    on_seen = demo.transfer(mug, tree, parent_cloud=b["seen"]).T_world_child
     assert cuts(on_fit), "the test's rod does not block the release on the fit"
     assert not cuts(on_seen)
     assert 0.007 < np.linalg.norm(on_seen[:3, 3] - on_fit[:3, 3]) < 0.013
     assert np.degrees(Rotation.from_matrix(on_seen[:3, :3] @ on_fit[:3, :3].T).magnitude()) < 3
 
 
-def _pose(yaw: float, xy) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3] = Rotation.from_euler("z", yaw).as_matrix()
-    T[:2, 3] = xy
-    return T
-
-
-def test_placement_stage_measures_the_branch_on_the_trees_cloud(models) -> None:
+def test_placement_stage_measures_the_branch_on_the_trees_cloud(models, shapes) -> None:
     """`iw process` hands the tree's cleaned cloud to the hung release."""
     from pipeline.stages import FrameState
     from pipeline.stages.placements import PlacementStage
-    from pipeline.types import ObjectResult
-    from recordings.frame import Frame
 
-    demo = next(d for d in place_demos() if d.name == "mug_on_tree")
-    mug = canonical_fit(models["mug"], _pose(0.3, (0.0, -0.2)))
-    tree = canonical_fit(models["tree"], _pose(-0.5, (0.0, 0.25)))
-    centre, axis = support_axis(tree.points[demo.parent_indices].astype(np.float64))
-    on_fit = demo.transfer(mug, tree).T_world_child
-    body = transform_points(on_fit, mug.mesh("object").center_mass[None])[0] - centre
-    side = body - (body @ axis) * axis
-    side /= np.linalg.norm(side)
-    seen = _seen_rod(np.random.default_rng(1), centre + 0.01 * side, axis, 0.005, camera=-side)
-
-    def obj(oid, fit, cloud):
-        return ObjectResult(
-            id=oid,
-            label=fit.category,
-            score=1.0,
-            box_xyxy=np.zeros(4, np.float32),
-            mask=None,
-            cloud_raw=None,
-            cloud=cloud.astype(np.float32),
-            fit=fit,
-        )
-
-    frame = Frame(t_ns=0, color=np.zeros((4, 4, 3), np.uint8), depth=np.zeros((4, 4)), K=np.eye(3))
+    b = _branch_towards_body(models, shapes, seed=1)
+    demo, mug, tree, seen = b["demo"], b["mug"], b["tree"], b["seen"]
     state = FrameState(
-        frame=frame, objects=(obj("mug_0", mug, mug.points), obj("tree_1", tree, seen))
+        frame=shapes.blank_frame(),
+        objects=(
+            shapes.object_result("mug_0", mug, mug.points),
+            shapes.object_result("tree_1", tree, seen),
+        ),
     )
     (placed,) = PlacementStage(demos={("mug", "tree"): demo}).run(state).placements
     expected = demo.transfer(mug, tree, parent_cloud=seen.astype(np.float32)).T_world_child
     np.testing.assert_allclose(placed.T_world_child, expected, atol=1e-9)
-    assert np.linalg.norm(placed.T_world_child[:3, 3] - on_fit[:3, 3]) > 0.007
+    assert np.linalg.norm(placed.T_world_child[:3, 3] - b["on_fit"][:3, 3]) > 0.007

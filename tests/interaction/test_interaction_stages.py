@@ -8,32 +8,8 @@ import pytest
 from pipeline.run import PipelineConfig
 from pipeline.stages import FrameState
 from pipeline.stages import placements as placements_stage
-from pipeline.types import ObjectResult, TablePlane
-from recordings.frame import Frame
+from pipeline.types import TablePlane
 from warp.interaction import PlaceDemo
-
-
-def _frame() -> Frame:
-    return Frame(
-        t_ns=0,
-        color=np.zeros((4, 4, 3), np.uint8),
-        depth=np.zeros((4, 4), np.float32),
-        K=np.eye(3),
-    )
-
-
-def _obj(oid: str, fit, status: str = "ok") -> ObjectResult:
-    return ObjectResult(
-        id=oid,
-        label=fit.category,
-        score=1.0,
-        box_xyxy=np.zeros(4, np.float32),
-        mask=None,
-        cloud_raw=None,
-        cloud=fit.points[::7],
-        fit=fit,
-        status=status,
-    )
 
 
 def _mug_tree(shapes):
@@ -57,12 +33,12 @@ def test_placement_stage_adds_one_placement_per_placeable_pair(shapes, tmp_path)
     )
     other = shapes.make_fit("mug", mug.points_object, mug.faces, shapes.pose(0, (0, 0.6, 0)))
     state = FrameState(
-        frame=_frame(),
+        frame=shapes.blank_frame(),
         table=TablePlane(normal=np.array([0.0, 0.0, 1.0]), offset=0.0),
         objects=(
-            _obj("mug_0", new_mug),
-            _obj("tree_1", new_tree),
-            _obj("mug_2", other, status="rejected"),
+            shapes.object_result("mug_0", new_mug),
+            shapes.object_result("tree_1", new_tree),
+            shapes.object_result("mug_2", other, status="rejected"),
         ),
     )
     out = stage.run(state)
@@ -76,7 +52,12 @@ def test_placement_stage_adds_one_placement_per_placeable_pair(shapes, tmp_path)
     assert result.placements == out.placements
     # no demos for these categories: nothing added; grasps off: no stage
     assert (
-        stage.run(FrameState(frame=_frame(), objects=(_obj("tree_1", new_tree),))).placements == ()
+        stage.run(
+            FrameState(
+                frame=shapes.blank_frame(), objects=(shapes.object_result("tree_1", new_tree),)
+            )
+        ).placements
+        == ()
     )
     assert placements_stage.build(PipelineConfig(place_demos_dir=tmp_path, grasps=False)) is None
 

@@ -3,28 +3,12 @@ learned from the other meshes of its folder (never the one under test) and cache
 
 from __future__ import annotations
 
-import importlib.util
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 from warp.procedural import make_mesh
-
-BENCH = Path(__file__).resolve().parents[2] / "benchmarks" / "physics_bench.py"
-
-
-@pytest.fixture(scope="module")
-def bench():
-    spec = importlib.util.spec_from_file_location("physics_bench_holdout_under_test", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up there
-    try:
-        spec.loader.exec_module(module)
-        yield module
-    finally:
-        sys.modules.pop(spec.name, None)
 
 
 @pytest.fixture(scope="module")
@@ -44,12 +28,14 @@ def meshes(tmp_path_factory) -> Path:
     return root
 
 
-def test_holdout_model_leaves_the_test_mesh_out_and_is_cached(bench, meshes, tmp_path) -> None:
-    args = bench.parse(
+def test_holdout_model_leaves_the_test_mesh_out_and_is_cached(
+    physics_bench, meshes, tmp_path
+) -> None:
+    args = physics_bench.parse(
         ["--meshes", str(meshes), "--tasks", "mug_on_tree", "--grasp", "", "--holdout", "tree"]
         + ["--cache", str(tmp_path)]
     )
-    ctx = bench.Context(args)
+    ctx = physics_bench.Context(args)
     files = ctx.files["tree_simple"]
     test = files[2]
     model = ctx.trial_model("tree", "tree_simple", test)
@@ -63,31 +49,33 @@ def test_holdout_model_leaves_the_test_mesh_out_and_is_cached(bench, meshes, tmp
     assert ctx.trial_model("mug", "mug", ctx.files["mug"][0]) is ctx.model("mug")  # not held out
     cached = list((tmp_path / "holdout").glob("tree-*.npz"))
     assert len(cached) == 1
-    again = bench.holdout_model(
+    again = physics_bench.holdout_model(
         "tree", [f for f in files if f != test], False, tmp_path / "holdout"
     )
     np.testing.assert_array_equal(again.canonical_points, model.canonical_points)
     np.testing.assert_array_equal(again.pca_components, model.pca_components)
 
 
-def test_holdout_refuses_unknown_categories_and_small_folders(bench, meshes, tmp_path) -> None:
+def test_holdout_refuses_unknown_categories_and_small_folders(
+    physics_bench, meshes, tmp_path
+) -> None:
     with pytest.raises(SystemExit):
-        bench.parse(["--meshes", str(meshes), "--holdout", "box"])
+        physics_bench.parse(["--meshes", str(meshes), "--holdout", "box"])
     few = tmp_path / "few"
     (few / "tree_simple").mkdir(parents=True)
     for f in sorted((meshes / "tree_simple").glob("*.stl"))[:3]:
         (few / "tree_simple" / f.name).write_bytes(f.read_bytes())
     (few / "mug").mkdir()
     (few / "mug" / "m.obj").write_bytes((meshes / "mug" / "m.obj").read_bytes())
-    args = bench.parse(
+    args = physics_bench.parse(
         ["--meshes", str(few), "--tasks", "mug_on_tree", "--grasp", "", "--holdout", "tree"]
     )
-    ctx = bench.Context(args)
+    ctx = physics_bench.Context(args)
     with pytest.raises(SystemExit, match="needs >= 4 meshes"):
         ctx.trial_model("tree", "tree_simple", ctx.files["tree_simple"][0])
 
 
-def test_held_out_mugs_are_turned_handle_along_x(bench) -> None:
+def test_held_out_mugs_are_turned_handle_along_x(physics_bench) -> None:
     """ShapeNet mugs have their handle along +y once Z is up; the held-out mug model
     (and the demos re-recorded on it) need the project's frame, handle along +x."""
     for seed in (3, 4, 5):
@@ -98,7 +86,7 @@ def test_held_out_mugs_are_turned_handle_along_x(bench) -> None:
             turned.apply_transform(
                 np.array([[c, -s_, 0, 0], [s_, c, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]])
             )
-            back = bench.handle_along_x(turned)
+            back = physics_bench.handle_along_x(turned)
             # turned back: the untouched mug up to a shift (the estimate is within ~2 deg)
             d = np.asarray(back.vertices) - np.asarray(mug.vertices)
             assert np.abs(d - d.mean(axis=0)).max() < 0.002, (seed, yaw)
