@@ -184,6 +184,15 @@ def observe(mesh, T_world_object, rng, noise=True) -> tuple[np.ndarray, np.ndarr
     return pts.astype(np.float32), T[:3, 3].copy()
 
 
+def surface_cloud(mesh, T_world_object, seed: int, n: int = 4000) -> np.ndarray:
+    """Points all over the object's true surface above the table (world, (N, 3) float32):
+    `--views all`, perception without occlusion or noise, an upper bound for one view."""
+    world = mesh.copy()
+    world.apply_transform(T_world_object)
+    pts, _ = trimesh.sample.sample_surface(world, n, seed=seed)
+    return pts[pts[:, 2] > 0.002].astype(np.float32)
+
+
 def fit(model, cloud, camera, upright: bool, seed: int, retries: int = FIT_RETRIES):
     from warp.fit import FitConfig, fit_shape
 
@@ -285,8 +294,8 @@ def placement_trial(task, condition, k, ctx) -> dict:
         "parent": fp.name,
     }
     try:
-        cloud_c, cam_c = observe(child, T_child, rng, ctx.noise)
-        cloud_p, cam_p = observe(parent, T_parent, rng, ctx.noise)
+        cloud_c, cam_c = ctx.perceive(child, T_child, rng, k)
+        cloud_p, cam_p = ctx.perceive(parent, T_parent, rng, k)
         model_c = ctx.trial_model(task.child, task.child, fc)
         model_p = ctx.trial_model(task.parent, task.parent_folder, fp)
         fit_c = fit(model_c, cloud_c, cam_c, condition == "upright", ctx.seed + k, ctx.fit_retries)
@@ -325,7 +334,7 @@ def grasp_trial(category, k, ctx) -> dict:
     T_obj = random_yaw_pose(rng, (0.0, 0.0))
     rec = {"category": category, "trial": k, "object": f.name}
     try:
-        cloud, cam = observe(mesh, T_obj, rng, ctx.noise)
+        cloud, cam = ctx.perceive(mesh, T_obj, rng, k)
         model = ctx.trial_model(category, category, f)
         fitted = fit(model, cloud, cam, True, ctx.seed + k, ctx.fit_retries)
         up = np.array([0.0, 0.0, 1.0])
@@ -377,6 +386,7 @@ class Context:
         if args.lift is not None:
             self.transfer_options["lift"] = args.lift
         self.noise = not args.no_noise
+        self.views = args.views
         self.models_dir = args.models
         self.fit_retries = args.fit_retries
         self.demos_dir = args.demos
@@ -397,6 +407,15 @@ class Context:
         self.holdout_seconds = 0.0  # learning the held-out models (not cached ones)
         self._held: dict = {}  # (category, test file) -> model
         self._held_demos: dict = {}  # (demo name, fingerprints) -> demo
+
+    def perceive(self, mesh, T_world_object, rng, k: int) -> tuple[np.ndarray, np.ndarray | None]:
+        """(cloud, camera centre) the method sees of one object: one rendered view, or with
+        `--views all` its whole surface (no camera: nothing is hidden). The view is drawn
+        either way, so both settings test the same objects in the same poses."""
+        cloud, cam = observe(mesh, T_world_object, rng, self.noise)
+        if self.views == "all":
+            return surface_cloud(mesh, T_world_object, seed=self.seed + k), None
+        return cloud, cam
 
     def raw(self, path: Path, y_up: bool) -> trimesh.Trimesh:
         if path not in self._raw:
@@ -552,6 +571,7 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
             "placement": args.placement,
             "lift": args.lift,
             "noise": not args.no_noise,
+            "views": args.views,
             "conditions": list(args.conditions),
             "judge": args.judge,
             "fit_retries": args.fit_retries,
@@ -651,6 +671,14 @@ def parse(argv=None):
         "(ours in 'placement', R-NDF's in 'placement_rndf')",
     )
     ap.add_argument("--no-noise", action="store_true", help="render without depth noise")
+    ap.add_argument(
+        "--views",
+        choices=("single", "all"),
+        default="single",
+        help="what the method sees of each object: one rendered noisy view (the paper's "
+        "protocol, default), or points all over its true surface, to measure what "
+        "perception costs (the same objects and poses)",
+    )
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument(
         "--combine",
@@ -694,11 +722,22 @@ def combine(paths: list[Path]) -> dict:
     for p, r in zip(paths, runs, strict=True):
         if r.get("format") != FORMAT:
             raise SystemExit(f"physics_bench: error: {p} is not a {FORMAT} result")
-    keys = ("seed", "trials", "judge", "noise", "placement", "models", "demos", "meshes", "holdout")
+    keys = (
+        "seed",
+        "trials",
+        "judge",
+        "noise",
+        "views",
+        "placement",
+        "models",
+        "demos",
+        "meshes",
+        "holdout",
+    )
+    defaults = {"holdout": [], "views": "single"}  # runs from before these options existed
     for p, r in zip(paths[1:], runs[1:], strict=True):
         for k in keys:
-            # runs from before --holdout existed held nothing out
-            default = [] if k == "holdout" else None
+            default = defaults.get(k)
             if r["config"].get(k, default) != runs[0]["config"].get(k, default):
                 raise SystemExit(f"physics_bench: error: {p} has another {k} than {paths[0]}")
     out = dict(runs[0])
