@@ -22,6 +22,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import trimesh
 from scipy import ndimage
 from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
@@ -150,13 +151,7 @@ def rod_correction(centre: np.ndarray, axis: np.ndarray, rod: Rod) -> np.ndarray
     """(4, 4) rigid motion taking the fitted axis (`centre`, `axis`) onto the measured rod:
     a turn about `centre`, then a shift across the axis."""
     a0 = np.asarray(axis, dtype=np.float64) / np.linalg.norm(axis)
-    v = np.cross(a0, rod.axis)
-    angle = float(np.arctan2(np.linalg.norm(v), a0 @ rod.axis))
-    R = (
-        np.eye(3)
-        if angle < 1e-9
-        else Rotation.from_rotvec(v / np.linalg.norm(v) * angle).as_matrix()
-    )
+    R = trimesh.geometry.align_vectors(a0, rod.axis)[:3, :3]  # the shortest arc
     c = np.asarray(centre, dtype=np.float64)
     # nearest point of the rod's axis to the fitted centre
     target = rod.centre + ((c - rod.centre) @ rod.axis) * rod.axis
