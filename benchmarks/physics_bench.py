@@ -153,8 +153,43 @@ def resting_pose(mesh: trimesh.Trimesh, R: np.ndarray, xy) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------- perception
-def observe(mesh, T_world_object, rng, noise=True) -> tuple[np.ndarray, np.ndarray]:
-    """One rendered, noisy depth view of the object alone on the table -> (cloud, camera centre)."""
+RNDF_AZIMUTHS_DEG = (20.0, 160.0, 210.0, 330.0)  # R-NDF's eval cameras (default_cam_cfg)
+RNDF_DISTANCE = 0.9  # m from the focus point
+RNDF_ELEVATION_DEG = 25.0  # looking down (R-NDF's pitch -25)
+SCENE_FOCUS = (0.0, 0.025, 0.1)  # between the child's and the parent's spots, above the table
+
+
+@dataclasses.dataclass(frozen=True)
+class Seen:
+    """What the method sees of one object: its points (world, (N, 3) float32) and the
+    centres of the cameras that saw them ((K, 3), None when nothing is hidden), with
+    `camera_index` (N,) saying which camera saw each point when there are several."""
+
+    cloud: np.ndarray
+    camera: np.ndarray | None
+    camera_index: np.ndarray | None = None
+
+
+def rndf_cameras():
+    """The four cameras of R-NDF's evaluation, whose fused clouds the paper's numbers
+    come from: 0.9 m from the scene's focus, 25 degrees down, at yaws 20, 160, 210, 330."""
+    from recordings.synthetic import CameraConfig
+
+    return [
+        CameraConfig(
+            distance=RNDF_DISTANCE,
+            elevation_deg=RNDF_ELEVATION_DEG,
+            azimuth_deg=a,
+            target=SCENE_FOCUS,
+        )
+        for a in RNDF_AZIMUTHS_DEG
+    ]
+
+
+def observe(mesh, T_world_object, rng, noise=True, cameras=None) -> Seen:
+    """One rendered, noisy depth view of the object alone on the table, from a camera drawn
+    from `rng`; with `cameras`, their views fused instead (the same numbers are drawn from
+    `rng` either way, so a trial's later draws do not depend on it)."""
     from recordings.synthetic import CameraConfig, SceneObject, render_tabletop
 
     world = mesh.copy()
@@ -167,21 +202,31 @@ def observe(mesh, T_world_object, rng, noise=True) -> tuple[np.ndarray, np.ndarr
         azimuth_deg=float(rng.uniform(-180, 180)),
         target=target,
     )
-    frame = render_tabletop(
-        [SceneObject("obj", "object", mesh, T_world_object)],
-        n_frames=1,
-        seed=int(rng.integers(2**31)),
-        noise=noise,
-        camera=cam,
-    )[0]
-    mask = (frame.ground_truth.instance_mask == 1) & (frame.depth > 0)
-    v, u = np.nonzero(mask)
-    z = frame.depth[v, u].astype(np.float64)
-    K = frame.K
-    pc = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
-    T = frame.world_from_camera()
-    pts = pc @ T[:3, :3].T + T[:3, 3]
-    return pts.astype(np.float32), T[:3, 3].copy()
+    seed = int(rng.integers(2**31))
+    clouds, centres, index = [], [], []
+    for i, c in enumerate(cameras or [cam]):
+        frame = render_tabletop(
+            [SceneObject("obj", "object", mesh, T_world_object)],
+            n_frames=1,
+            seed=seed + i,
+            noise=noise,
+            camera=c,
+        )[0]
+        mask = (frame.ground_truth.instance_mask == 1) & (frame.depth > 0)
+        v, u = np.nonzero(mask)
+        z = frame.depth[v, u].astype(np.float64)
+        K = frame.K
+        pc = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
+        T = frame.world_from_camera()
+        clouds.append(pc @ T[:3, :3].T + T[:3, 3])
+        centres.append(T[:3, 3].copy())
+        index.append(np.full(len(pc), i, dtype=np.int64))
+    cloud = np.concatenate(clouds).astype(np.float32)
+    if cameras is None:
+        return Seen(cloud, centres[0])
+    used = [k for k in range(len(centres)) if index[k].size]  # cameras that see the object
+    idx = np.concatenate([np.full(index[k].size, j, dtype=np.int64) for j, k in enumerate(used)])
+    return Seen(cloud, np.stack([centres[k] for k in used]), idx)
 
 
 def surface_cloud(mesh, T_world_object, seed: int, n: int = 4000) -> np.ndarray:
@@ -193,17 +238,18 @@ def surface_cloud(mesh, T_world_object, seed: int, n: int = 4000) -> np.ndarray:
     return pts[pts[:, 2] > 0.002].astype(np.float32)
 
 
-def fit(model, cloud, camera, upright: bool, seed: int, retries: int = FIT_RETRIES):
+def fit(model, seen: Seen, upright: bool, seed: int, retries: int = FIT_RETRIES):
     from warp.fit import FitConfig, fit_shape
 
     cfg = FitConfig(
         upright=upright,
         up=(0.0, 0.0, 1.0) if upright else None,
-        camera=camera,
+        camera=seen.camera,
+        camera_index=seen.camera_index,
         seed=seed,
         retries=retries,
     )
-    return fit_shape(model, cloud, cfg)
+    return fit_shape(model, seen.cloud, cfg)
 
 
 def handle_along_x(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
@@ -294,14 +340,14 @@ def placement_trial(task, condition, k, ctx) -> dict:
         "parent": fp.name,
     }
     try:
-        cloud_c, cam_c = ctx.perceive(child, T_child, rng, k)
-        cloud_p, cam_p = ctx.perceive(parent, T_parent, rng, k)
+        seen_c = ctx.perceive(child, T_child, rng, k)
+        seen_p = ctx.perceive(parent, T_parent, rng, k)
         model_c = ctx.trial_model(task.child, task.child, fc)
         model_p = ctx.trial_model(task.parent, task.parent_folder, fp)
-        fit_c = fit(model_c, cloud_c, cam_c, condition == "upright", ctx.seed + k, ctx.fit_retries)
-        fit_p = fit(model_p, cloud_p, cam_p, True, ctx.seed + k, ctx.fit_retries)
+        fit_c = fit(model_c, seen_c, condition == "upright", ctx.seed + k, ctx.fit_retries)
+        fit_p = fit(model_p, seen_p, True, ctx.seed + k, ctx.fit_retries)
         demo = ctx.trial_place_demo(task, model_c, model_p)
-        placement = demo.transfer(fit_c, fit_p, parent_cloud=cloud_p, **ctx.transfer_options)
+        placement = demo.transfer(fit_c, fit_p, parent_cloud=seen_p.cloud, **ctx.transfer_options)
     except Exception as exc:  # a failed fit or transfer is a failed trial, with its reason
         why = f"perception: {type(exc).__name__}: {exc}"
         extra = {"rndf_success": False, "rndf_reason": why} if len(ctx.judges) > 1 else {}
@@ -334,15 +380,15 @@ def grasp_trial(category, k, ctx) -> dict:
     T_obj = random_yaw_pose(rng, (0.0, 0.0))
     rec = {"category": category, "trial": k, "object": f.name}
     try:
-        cloud, cam = ctx.perceive(mesh, T_obj, rng, k)
+        seen = ctx.perceive(mesh, T_obj, rng, k)
         model = ctx.trial_model(category, category, f)
-        fitted = fit(model, cloud, cam, True, ctx.seed + k, ctx.fit_retries)
+        fitted = fit(model, seen, True, ctx.seed + k, ctx.fit_retries)
         up = np.array([0.0, 0.0, 1.0])
         grasps = rank_grasps(
             ctx.trial_grasp_demos(category, model),
             fitted,
             ctx.gripper,
-            cloud=cloud,
+            cloud=seen.cloud,
             up=up,
             table=(up, 0.0),
         )
@@ -408,14 +454,17 @@ class Context:
         self._held: dict = {}  # (category, test file) -> model
         self._held_demos: dict = {}  # (demo name, fingerprints) -> demo
 
-    def perceive(self, mesh, T_world_object, rng, k: int) -> tuple[np.ndarray, np.ndarray | None]:
-        """(cloud, camera centre) the method sees of one object: one rendered view, or with
-        `--views all` its whole surface (no camera: nothing is hidden). The view is drawn
-        either way, so both settings test the same objects in the same poses."""
-        cloud, cam = observe(mesh, T_world_object, rng, self.noise)
+    def perceive(self, mesh, T_world_object, rng, k: int) -> Seen:
+        """What the method sees of one object: one rendered view (`single`), the four fused
+        views of R-NDF's evaluation cameras (`rndf`), or its whole surface (`all`, no
+        camera: nothing is hidden). The single view is drawn every time, so all settings
+        test the same objects in the same poses."""
+        if self.views == "rndf":
+            return observe(mesh, T_world_object, rng, self.noise, cameras=rndf_cameras())
+        seen = observe(mesh, T_world_object, rng, self.noise)
         if self.views == "all":
-            return surface_cloud(mesh, T_world_object, seed=self.seed + k), None
-        return cloud, cam
+            return Seen(surface_cloud(mesh, T_world_object, seed=self.seed + k), None)
+        return seen
 
     def raw(self, path: Path, y_up: bool) -> trimesh.Trimesh:
         if path not in self._raw:
@@ -673,10 +722,11 @@ def parse(argv=None):
     ap.add_argument("--no-noise", action="store_true", help="render without depth noise")
     ap.add_argument(
         "--views",
-        choices=("single", "all"),
+        choices=("single", "rndf", "all"),
         default="single",
-        help="what the method sees of each object: one rendered noisy view (the paper's "
-        "protocol, default), or points all over its true surface, to measure what "
+        help="what the method sees of each object: one rendered noisy view (the issue's "
+        "protocol, default), the four fused views of R-NDF's evaluation cameras (whose "
+        "numbers the paper reports), or points all over its true surface, to measure what "
         "perception costs (the same objects and poses)",
     )
     ap.add_argument("--quiet", action="store_true")

@@ -43,6 +43,9 @@ class ObjectResult:
     mesh_path: str | None = None
     grasps: tuple[Grasp, ...] = ()
     prompt: str | None = None
+    # (M,) int64: which camera saw each point of `cloud` (0 = the frame, k = its k-th
+    # other view, as `SceneCloud.view`); None when unknown
+    cloud_camera: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

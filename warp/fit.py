@@ -42,8 +42,8 @@ PRESETS = ("default", "paper")
 @dataclass(frozen=True)
 class FitConfig:
     """How to fit. `up` (world up vector) implies the upright prior; `upright=True` without
-    `up` takes +Z of the cloud frame as up. `camera` (camera centre in the cloud frame)
-    enables the visibility-aware cost (default preset). `init` warm-starts from a previous
+    `up` takes +Z of the cloud frame as up. `camera` (camera centre in the cloud frame, or
+    several with `camera_index`) enables the visibility-aware cost (default preset). `init` warm-starts from a previous
     fit (tracking). `fixed_scale` freezes the per-axis scale."""
 
     preset: str = "default"
@@ -52,6 +52,10 @@ class FitConfig:
     camera: tuple[float, float, float] | np.ndarray | None = None
     init: ShapeFit | None = None
     fixed_scale: tuple[float, float, float] | np.ndarray | None = None
+    # Several cameras: `camera` holds their centres (K, 3) and `camera_index` (N,) says
+    # which of them saw each point; each camera's points carve their own free space
+    # (a fused cloud has no single viewpoint that explains every point).
+    camera_index: np.ndarray | None = None
     # one scale for x and y (solids of revolution): None takes the model's
     # metadata["round"]. Free, a single view stretches the seen width and shrinks the
     # unseen depth (bottles 8-9.5 cm across fitted 5.5-6.5 cm deep)
@@ -348,9 +352,12 @@ def _setup(model: CategoryModel, points: np.ndarray, cfg: FitConfig):
         raise WarpError(f"unknown fit preset {cfg.preset!r} (choose {' or '.join(PRESETS)})")
     paper = cfg.preset == "paper"
     pts = _validate_points(points)
+    cams, seen_by = (None, None) if paper else _cameras(cfg, len(pts))
     rng = np.random.default_rng(cfg.seed)
     if not paper and len(pts) > cfg.max_points:
-        pts = pts[np.sort(rng.choice(len(pts), cfg.max_points, replace=False))]
+        keep = np.sort(rng.choice(len(pts), cfg.max_points, replace=False))
+        pts = pts[keep]
+        seen_by = None if seen_by is None else seen_by[keep]
     # Work relative to the cloud centroid (float32 accuracy far from the origin).
     origin = pts.mean(0)
     obs = (pts - origin).astype(np.float32)
@@ -373,14 +380,47 @@ def _setup(model: CategoryModel, points: np.ndarray, cfg: FitConfig):
                 f"warm start has a {np.asarray(init.latent).shape} latent, model has {model.n_components}"
             )
     prob = _Problem(model, obs, cfg, R_up)
-    if cfg.camera is not None and not paper:
-        from warp.fit_visibility import build_free_space
+    if cams is not None:
+        from warp.fit_visibility import FreeSpaces, build_free_space
 
-        cam = np.asarray(cfg.camera, dtype=np.float64).reshape(-1)
-        if cam.shape != (3,) or not np.isfinite(cam).all():
-            raise WarpError(f"camera centre must be 3 finite numbers, got {cfg.camera!r}")
-        prob.free = build_free_space(obs, cam - origin, device=cfg.device)
+        # A camera that saw a sliver (under 10 points or 5 % of the cloud: the object at
+        # its image's edge, or mostly hidden) draws no trustworthy silhouette.
+        least = max(10, int(np.ceil(0.05 * len(obs))))
+        spaces = [
+            build_free_space(obs[seen_by == k], cams[k] - origin, device=cfg.device)
+            for k in range(len(cams))
+            if (seen_by == k).sum() >= least
+        ]
+        prob.free = FreeSpaces(tuple(spaces)) if spaces else None
     return prob, replace(cfg, init=init), origin, upright, R_up
+
+
+def _cameras(cfg: FitConfig, n: int) -> tuple[np.ndarray | None, np.ndarray | None]:
+    """Camera centres (K, 3) and which camera saw each of the `n` points, checked."""
+    if cfg.camera is None:
+        if cfg.camera_index is not None:
+            raise WarpError("camera_index given without camera centres")
+        return None, None
+    try:
+        cams = np.asarray(cfg.camera, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise WarpError(f"camera centre must be 3 finite numbers, got {cfg.camera!r}") from None
+    if cams.shape == (3,):
+        cams = cams[None]
+    if cams.ndim != 2 or cams.shape[1] != 3 or len(cams) == 0 or not np.isfinite(cams).all():
+        raise WarpError(
+            f"camera centre must be 3 finite numbers or (K, 3) of them, got {cfg.camera!r}"
+        )
+    if cfg.camera_index is None:
+        if len(cams) > 1:
+            raise WarpError(f"{len(cams)} cameras need camera_index: which one saw each point")
+        return cams, np.zeros(n, dtype=np.int64)
+    idx = np.asarray(cfg.camera_index)
+    if idx.shape != (n,) or not np.issubdtype(idx.dtype, np.integer):
+        raise WarpError(f"camera_index must be {n} integers (one per point), got shape {idx.shape}")
+    if idx.min() < 0 or idx.max() >= len(cams):
+        raise WarpError(f"camera_index must be in [0, {len(cams)}), got {idx.min()}..{idx.max()}")
+    return cams, idx.astype(np.int64)
 
 
 def _search(model, prob, cfg, origin, upright, R_up, search_seed: int) -> ShapeFit:

@@ -20,8 +20,9 @@ class FrameState:
     """What the stages know about one frame so far; each stage returns a new one.
 
     `camera` is the first camera's centre in the world frame; `fused` says whether
-    object clouds hold points of several cameras (then no single viewpoint explains
-    what is visible, and the fit's visibility-aware cost is off).
+    object clouds hold points of several cameras (then `ObjectResult.cloud_camera` says
+    which of `scene.cameras` saw each point, and each camera carves its own free space
+    in the fit).
     """
 
     frame: Frame

@@ -43,7 +43,9 @@ class CloudsStage:
             raw, clean = object_cloud(
                 frame.depth, frame.K, obj.mask, T, st.table, cfg, seed=self.seed
             )
-            return replace(obj, cloud_raw=raw, cloud=clean)
+            return replace(
+                obj, cloud_raw=raw, cloud=clean, cloud_camera=np.zeros(len(clean), np.int64)
+            )
 
         state = map_objects(state, self.name, one)
         if self.fuse_views and frame.views and state.scene is not None:
@@ -63,12 +65,14 @@ class CloudsStage:
     def _fuse(self, state: FrameState) -> FrameState:
         """Add other cameras' above-table clusters that touch each object's cloud."""
         cfg, scene = self.config, state.scene
-        others = scene.points[scene.view > 0]
+        raw_others = scene.points[scene.view > 0]
+        others = raw_others
         if state.table is not None:
             others = remove_table_points(others, state.table, cfg.table_margin)
         others = voxel_downsample(others, cfg.voxel)
         if len(others) == 0:
             return state
+        raw_views = scene.view[scene.view > 0]
         labels = dbscan_labels(others, cfg.dbscan_eps, cfg.dbscan_min_points)
 
         def grow(obj: ObjectResult, st: FrameState) -> ObjectResult:
@@ -81,9 +85,22 @@ class CloudsStage:
             extra = others[np.isin(labels, touching)]
             merged = np.concatenate([obj.cloud, extra])
             clean = clean_object_cloud(merged, st.table, cfg, seed=self.seed)
-            return replace(obj, cloud=clean)
+            cams = _cameras_of(clean, obj.cloud, raw_others, raw_views, cfg.voxel)
+            return replace(obj, cloud=clean, cloud_camera=cams)
 
         return replace(map_objects(state, self.name, grow), fused=True)
+
+
+def _cameras_of(clean, own, raw_others, raw_views, voxel: float) -> np.ndarray:
+    """Which camera saw each point of a fused, voxelised cloud: the view of the nearest
+    point before fusion (the frame's own cleaned points, or the other cameras' raw ones
+    near the object). A voxel mixing two cameras goes to the nearer one."""
+    lo, hi = clean.min(0) - 2 * voxel, clean.max(0) + 2 * voxel
+    near = np.all((raw_others >= lo) & (raw_others <= hi), axis=1)
+    pts = np.concatenate([own, raw_others[near]])
+    views = np.concatenate([np.zeros(len(own), np.int64), raw_views[near]])
+    _, j = cKDTree(pts).query(clean, k=1)
+    return views[j].astype(np.int64)
 
 
 def build(config: PipelineConfig) -> CloudsStage:

@@ -1,7 +1,8 @@
 """Stage `fit`: each object's category model fitted to its cloud, with the upright prior.
 
-The table normal is the up axis (`FitConfig.up`) and, for single-camera clouds, the
-camera centre enables the visibility-aware cost (`FitConfig.camera`). A fit the
+The table normal is the up axis (`FitConfig.up`) and the camera centre enables the
+visibility-aware cost (`FitConfig.camera`); a cloud fused from several cameras gives
+every camera's centre and which one saw each point (`FitConfig.camera_index`). A fit the
 detector already made for the same label and cloud (the geometric detector labels by
 fitting) is reused, unless its confidence is under `FitConfig.retry_below`: then it is
 refitted with `retries` and the lower cost kept. An upright fit whose lowest point is
@@ -24,6 +25,19 @@ if TYPE_CHECKING:
     from pipeline.run import PipelineConfig
 
 NO_MODEL_LABELS = frozenset({"unknown", ""})
+
+
+def _cameras(obj: ObjectResult, state: FrameState) -> dict:
+    """The fit's camera options: the frame's camera for a single-camera cloud; every
+    camera of the frame, with which one saw each point, for a fused cloud; none when a
+    fused cloud's points cannot be told apart."""
+    if not state.fused:
+        return {"camera": state.camera}
+    n = 0 if obj.cloud is None else len(obj.cloud)
+    cams = None if state.scene is None else state.scene.cameras
+    if cams is None or obj.cloud_camera is None or len(obj.cloud_camera) != n:
+        return {"camera": None}
+    return {"camera": np.asarray(cams, np.float64), "camera_index": obj.cloud_camera}
 
 
 def rest_on_table(fit: ShapeFit, table: TablePlane, max_gap: float) -> ShapeFit:
@@ -78,7 +92,7 @@ class FitStage:
             preset=self.preset,
             upright=state.table is not None,
             up=None if state.table is None else np.asarray(state.table.normal, np.float64),
-            camera=None if state.fused or state.camera is None else state.camera,
+            **_cameras(obj, state),
             device=self.device,
             seed=self.seed + k,
             retries=self.retries,

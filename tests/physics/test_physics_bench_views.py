@@ -1,6 +1,7 @@
-"""`benchmarks/physics_bench.py --views all`: the method sees each object's whole surface
-instead of one rendered view, on the same objects and poses, to measure what perception
-costs; runs with other views do not combine."""
+"""`benchmarks/physics_bench.py --views rndf|all`: the method sees each object through
+R-NDF's four evaluation cameras, or its whole surface, instead of one rendered view, on
+the same objects and poses, to measure what perception costs; runs with other views do
+not combine."""
 
 from __future__ import annotations
 
@@ -34,17 +35,27 @@ def _context(physics_bench, meshes, views: str):
 
 def test_all_views_see_the_whole_surface_of_the_same_draw(physics_bench, meshes) -> None:
     single = _context(physics_bench, meshes, "single")
+    four = _context(physics_bench, meshes, "rndf")
     every = _context(physics_bench, meshes, "all")
     mesh = make_mesh("mug", seed=3)
     T = physics_bench.resting_pose(mesh, np.eye(3), (0.1, -0.2))
-    rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
-    seen, cam = single.perceive(mesh, T, rng_a, 0)
-    whole, none = every.perceive(mesh, T, rng_b, 0)
-    # the view is drawn either way: the trial's later draws stay the same
-    assert rng_a.integers(2**31) == rng_b.integers(2**31)
-    assert cam is not None and none is None
-    assert whole.dtype == np.float32 and whole.shape[1] == 3
-    # one view covers the side facing its camera; all views cover the whole surface
+    rngs = [np.random.default_rng(7) for _ in range(3)]
+    seen = single.perceive(mesh, T, rngs[0], 0)
+    fused = four.perceive(mesh, T, rngs[1], 0)
+    whole = every.perceive(mesh, T, rngs[2], 0)
+    # the single view is drawn every time: the trial's later draws stay the same
+    assert len({int(r.integers(2**31)) for r in rngs}) == 1
+    assert seen.camera.shape == (3,) and seen.camera_index is None
+    assert whole.camera is None and whole.camera_index is None
+    # R-NDF's four cameras, 0.9 m from the scene's focus, each labelling its points
+    assert fused.camera.shape == (4, 3)
+    focus = np.asarray(physics_bench.SCENE_FOCUS)
+    np.testing.assert_allclose(np.linalg.norm(fused.camera - focus, axis=1), 0.9, atol=1e-6)
+    assert fused.camera_index.shape == (len(fused.cloud),)
+    assert set(np.unique(fused.camera_index)) == {0, 1, 2, 3}
+    for cloud in (seen.cloud, fused.cloud, whole.cloud):
+        assert cloud.dtype == np.float32 and cloud.shape[1] == 3
+    # one view covers the side facing its camera, four most of it, all views all of it
     world = mesh.copy()
     world.apply_transform(T)
     truth, _ = trimesh.sample.sample_surface(world, 3000, seed=1)
@@ -53,11 +64,17 @@ def test_all_views_see_the_whole_surface_of_the_same_draw(physics_bench, meshes)
     def covered(cloud):
         return float(np.mean(cKDTree(cloud).query(truth)[0] < 0.004))
 
-    assert covered(seen) < 0.7
-    assert covered(whole) > 0.95
+    assert covered(seen.cloud) < 0.7
+    assert covered(seen.cloud) + 0.15 < covered(fused.cloud) < 0.95
+    assert covered(whole.cloud) > 0.95
+    # each camera's points face that camera: nearer to it than the object's centre is
+    centre = world.bounds.mean(0)
+    for k, cam in enumerate(fused.camera):
+        pts = fused.cloud[fused.camera_index == k]
+        assert np.median(np.linalg.norm(pts - cam, axis=1)) < np.linalg.norm(centre - cam)
     # on the true surface, above the table, with no noise
-    assert whole[:, 2].min() > 0.0
-    assert np.abs(world.nearest.signed_distance(whole[::20])).max() < 1e-4
+    assert whole.cloud[:, 2].min() > 0.0
+    assert np.abs(world.nearest.signed_distance(whole.cloud[::20])).max() < 1e-4
 
 
 def test_runs_with_other_views_do_not_combine(physics_bench, tmp_path) -> None:

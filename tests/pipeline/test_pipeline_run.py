@@ -148,10 +148,13 @@ def test_two_cameras_fuse_into_one_object_cloud():
     a, b = render_tabletop(objs, width=320, height=240, noise=False, camera_poses=poses)
     cfg = PipelineConfig(detector="masks")
 
-    def cloud(frame):
+    def result(frame):
         sink = Collect()
         process_recording([frame], cfg, [sink], quiet=True, stages=_stages(cfg))
-        return sink.results[0].objects[0].cloud
+        return sink.results[0].objects[0]
+
+    def cloud(frame):
+        return result(frame).cloud
 
     def coverage_deg(pts):
         pts = pts[pts[:, 2] < 0.11]  # the side, not the top cap
@@ -164,6 +167,26 @@ def test_two_cameras_fuse_into_one_object_cloud():
     assert coverage_deg(fused) >= 270
     side = fused[fused[:, 2] < 0.11]
     assert np.abs(np.linalg.norm(side[:, :2], axis=1) - 0.04).max() < 0.01
+    # each point knows its camera: the first one sees the +x side, the second the -x side
+    one, both = result(a), result(replace(a, views=(b,)))
+    assert one.cloud_camera.shape == (len(one.cloud),) and not one.cloud_camera.any()
+    cams = both.cloud_camera
+    assert cams.shape == (len(both.cloud),) and set(np.unique(cams)) == {0, 1}
+    wall = both.cloud[:, 2] < 0.11  # both cameras look down on the top cap
+    x, c = both.cloud[wall, 0], cams[wall]
+    assert np.mean(c[x > 0.02] == 0) > 0.95 and np.mean(c[x < -0.02] == 1) > 0.95
+    # and the fit is given both cameras, each with the points it saw
+    from pipeline.stages.base import FrameState
+    from pipeline.stages.fit import _cameras
+    from pipeline.table import scene_cloud
+
+    two = replace(a, views=(b,))
+    state = FrameState(frame=two, scene=scene_cloud(two), objects=(both,), fused=True)
+    opts = _cameras(both, state)
+    assert opts["camera"].shape == (2, 3) and opts["camera_index"] is both.cloud_camera
+    np.testing.assert_allclose(opts["camera"][1], b.world_from_camera()[:3, 3])
+    # a fused cloud whose cameras are unknown gets no visibility cost
+    assert _cameras(replace(both, cloud_camera=None), state) == {"camera": None}
 
 
 def _batched_masks(batch_size):

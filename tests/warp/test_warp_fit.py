@@ -93,6 +93,68 @@ def test_bad_options(small_mug_model):
         fit_shape(small_mug_model, pts, FitConfig(retries=-1))
 
 
+@pytest.mark.parametrize(
+    ("camera", "index", "match"),
+    [
+        (np.zeros((2, 3)), None, "2 cameras need camera_index"),
+        (None, np.zeros(100, dtype=int), "without camera"),
+        (np.zeros((2, 3)), np.zeros(99, dtype=int), "100 integers"),
+        (np.zeros((2, 3)), np.zeros(100), "100 integers"),  # floats are not indices
+        (np.zeros((2, 3)), np.full(100, 2), r"\[0, 2\)"),
+        (np.zeros((2, 2)), np.zeros(100, dtype=int), r"\(K, 3\)"),
+        ((0.0, np.nan, 1.0), None, "finite"),
+    ],
+)
+def test_bad_camera_options(small_mug_model, camera, index, match):
+    pts = np.random.default_rng(0).normal(size=(100, 3)) * 0.03
+    with pytest.raises(WarpError, match=match):
+        fit_shape(small_mug_model, pts, FitConfig(camera=camera, camera_index=index))
+
+
+def test_free_space_of_several_cameras_is_the_mean_of_their_views(mug_meshes, posed_view):
+    import torch
+
+    from warp.fit_visibility import FreeSpaces, build_free_space
+
+    cams = [(0.45, 0.15, 0.3), (-0.35, -0.25, 0.3)]
+    views = [posed_view(mug_meshes[4], camera=c, seed=i) for i, c in enumerate(cams)]
+    posed = views[0][0]
+    spaces = [build_free_space(pts, cam) for _, _, cam, pts in views]
+    both = FreeSpaces(tuple(spaces))
+    surface = torch.as_tensor(sample_surface(posed, 2000, 3), dtype=torch.float32)[None]
+    # the true surface blocks no camera's rays: nothing to pay, seen from either side
+    assert float(both.penalty(surface).mean()) < 1e-3
+    # a point between the first camera and the mug is free space for that camera only
+    centre = posed.bounds.mean(0)
+    front = centre + 0.08 * (np.asarray(cams[0]) - centre) / np.linalg.norm(cams[0] - centre)
+    q = torch.as_tensor(front, dtype=torch.float32)[None, None]
+    one, other = (float(s.penalty(q)) for s in spaces)
+    assert one > 0.02
+    assert float(both.penalty(q)) == pytest.approx((one + other) / 2, rel=1e-5)
+
+
+@pytest.mark.slow
+def test_mug_seen_by_two_cameras_uses_both_free_spaces(small_mug_model, mug_meshes, posed_view):
+    cams = [(0.45, 0.15, 0.3), (-0.35, -0.25, 0.3)]
+    views = [posed_view(mug_meshes[4], yaw=2.0, camera=c, seed=i) for i, c in enumerate(cams)]
+    posed, T = views[0][0], views[0][1]
+    pts = np.concatenate([v[3] for v in views])
+    index = np.repeat([0, 1], [len(v[3]) for v in views])
+    cfg = FitConfig(camera=np.array(cams), camera_index=index, seed=0)
+    fit = fit_shape(small_mug_model, pts, cfg)
+    up_err, cd = _errors(fit, posed, T)
+    assert up_err < 10.0 and cd < 0.006
+    # one camera given as a (1, 3) array with its index is the single-camera fit
+    _, _, cam, one = views[0]
+    a = fit_shape(small_mug_model, one, FitConfig(camera=cam, seed=0, polish=False))
+    b = fit_shape(
+        small_mug_model,
+        one,
+        FitConfig(camera=cam[None], camera_index=np.zeros(len(one), int), seed=0, polish=False),
+    )
+    np.testing.assert_allclose(a.points, b.points, atol=1e-6)
+
+
 def test_retries_refit_unsure_fits_and_keep_the_lowest_cost(small_mug_model):
     """A cloud no mug explains (a flat plate) fits unsure: with retries the result is the
     lowest-cost of several restarts' searches, never worse than the single fit; a fit
