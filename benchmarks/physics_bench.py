@@ -3,7 +3,9 @@
 Each trial draws unseen objects from a mesh folder laid out like `../shared/data/meshes`
 (ShapeNet mugs/bowls/bottles, Y up, rotated +90 deg about X and scaled to real sizes;
 `tree_simple/` trees; `box/` containers sized to the bottle), renders ONE noisy partial
-view of each object with the project's renderer (`recordings.synthetic`), fits the
+view of each object with the project's renderer (`recordings.synthetic`; `--views rndf`:
+the four fused views of R-NDF's evaluation cameras, as the paper's numbers were made;
+`--views all`: the whole true surface), fits the
 category models (shipped `warp/models/`, learned from procedural shapes, or `--models
 DIR`), transfers the shipped one-demo interaction points (`warp/demos/`, recorded on the
 models' canonical procedural shapes, so never on an object under test) and checks the
@@ -12,7 +14,8 @@ fixed parent; the gripper closes at the predicted grasp on the true mesh, lifts 
 shakes it.
 
     .venv/bin/python benchmarks/physics_bench.py                 # default: 3 trials each
-    .venv/bin/python benchmarks/physics_bench.py --trials 100    # the paper's protocol
+    .venv/bin/python benchmarks/physics_bench.py --trials 100    # the issue's protocol
+    .venv/bin/python benchmarks/physics_bench.py --trials 100 --views rndf  # four cameras
     .venv/bin/python benchmarks/physics_bench.py --meshes DIR --seed 3 --json out.json
 
 Start conditions (R-NDF): "upright" = child standing on the table at a random yaw,
