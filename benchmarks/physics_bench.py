@@ -207,6 +207,8 @@ def observe(mesh, T_world_object, rng, noise=True, cameras=None) -> Seen:
     )
     seed = int(rng.integers(2**31))
     clouds, centres, index = [], [], []
+    # Back-projected in float64 here, not with `pipeline.clouds.backproject` (float32):
+    # the committed results were made this way, and a fit moves with the last bit.
     for i, c in enumerate(cameras or [cam]):
         frame = render_tabletop(
             [SceneObject("obj", "object", mesh, T_world_object)],
@@ -221,15 +223,15 @@ def observe(mesh, T_world_object, rng, noise=True, cameras=None) -> Seen:
         K = frame.K
         pc = np.stack([(u - K[0, 2]) / K[0, 0] * z, (v - K[1, 2]) / K[1, 1] * z, z], axis=1)
         T = frame.world_from_camera()
+        if cameras is not None and not len(pc):
+            continue  # this camera does not see the object: it tells the fit nothing
         clouds.append(pc @ T[:3, :3].T + T[:3, 3])
+        index.append(np.full(len(pc), len(centres), dtype=np.int64))
         centres.append(T[:3, 3].copy())
-        index.append(np.full(len(pc), i, dtype=np.int64))
     cloud = np.concatenate(clouds).astype(np.float32)
     if cameras is None:
         return Seen(cloud, centres[0])
-    used = [k for k in range(len(centres)) if index[k].size]  # cameras that see the object
-    idx = np.concatenate([np.full(index[k].size, j, dtype=np.int64) for j, k in enumerate(used)])
-    return Seen(cloud, np.stack([centres[k] for k in used]), idx)
+    return Seen(cloud, np.stack(centres), np.concatenate(index))
 
 
 def surface_cloud(mesh, T_world_object, seed: int, n: int = 4000) -> np.ndarray:

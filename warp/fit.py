@@ -43,8 +43,9 @@ PRESETS = ("default", "paper")
 class FitConfig:
     """How to fit. `up` (world up vector) implies the upright prior; `upright=True` without
     `up` takes +Z of the cloud frame as up. `camera` (camera centre in the cloud frame, or
-    several with `camera_index`) enables the visibility-aware cost (default preset). `init` warm-starts from a previous
-    fit (tracking). `fixed_scale` freezes the per-axis scale."""
+    several with `camera_index`) enables the visibility-aware cost (default preset).
+    `init` warm-starts from a previous fit (tracking). `fixed_scale` freezes the per-axis
+    scale."""
 
     preset: str = "default"
     upright: bool = False

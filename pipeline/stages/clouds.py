@@ -100,7 +100,7 @@ def _cameras_of(clean, own, raw_others, raw_views, voxel: float) -> np.ndarray:
     pts = np.concatenate([own, raw_others[near]])
     views = np.concatenate([np.zeros(len(own), np.int64), raw_views[near]])
     _, j = cKDTree(pts).query(clean, k=1)
-    return views[j].astype(np.int64)
+    return views[j]
 
 
 def build(config: PipelineConfig) -> CloudsStage:
