@@ -32,6 +32,23 @@ def test_mug_in_mid_air_falls_to_table(mug, tree, hang_pose, place_config):
 
 
 @pytest.mark.slow
+def test_mug_hung_low_enough_to_reach_the_table_touches_it(mug, tree, hang_pose, place_config):
+    """The same hang with the tree sunk until the mug's bottom is 1 mm above the table: it
+    swings onto the table top while its handle stays on the branch, which fails as
+    "touches table" (still on the tree), not "fell to table"."""
+    tree_mesh, start, d, _ = tree
+    T = hang_pose(mug, start, d)
+    low = float((np.asarray(mug.vertices) @ T[2, :3] + T[2, 3]).min())
+    sink = np.eye(4)
+    sink[2, 3] = 0.001 - low
+    out = check_placement(mug, sink @ T, tree_mesh, sink, place_config)
+    assert not out.success
+    assert out.reason == "touches table", out
+    assert out.touching_parent and out.touching_table
+    assert out.penetration <= place_config.max_penetration
+
+
+@pytest.mark.slow
 def test_mug_in_deep_penetration_is_refused(mug, tree, hang_pose, place_config):
     tree_mesh, start, d, _ = tree
     # the branch through the mug's wall instead of its handle: 3 cm along the hole axis

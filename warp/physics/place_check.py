@@ -8,7 +8,10 @@ prediction cannot "succeed" by being pushed out of a collision: exactly for a wa
 parent, else with pybullet closest points); otherwise the world runs for `settle_s` seconds and the placement succeeds
 when the child touches the parent, does not touch the table, and has not "dropped":
 fallen more than `max_drop`, or (with `min_support_height`) come to rest touching the
-parent only low down, as a mug that slid off a branch onto the tree's foot does.
+parent only low down, as a mug that slid off a branch onto the tree's foot does. A child
+that touches the table outside the parent's footprint fails as "touches table" while it is
+still on the parent (a mug hung so low that it reaches the table top) and as "fell to
+table" when it came off.
 """
 
 from __future__ import annotations
@@ -69,7 +72,10 @@ class PlaceOutcome:
     """What happened to a released child."""
 
     success: bool
-    reason: str  # "ok" | "penetration" | "fell to table" | "dropped" | "no support"
+    # "ok" | "penetration" | "fell to table" | "touches table" | "dropped" | "no support";
+    # "touches table": still on the parent (a hung mug that reached the table top), where
+    # "fell to table" came off it
+    reason: str
     penetration: float  # m, deepest initial interpenetration (parent or table)
     drop: float  # m the child's centre of mass fell
     touching_parent: bool
@@ -207,7 +213,7 @@ def check_placement(
         else:  # sunk through the table top, and not held by the parent
             on_table = _table_penetration(child_mesh, T_end) > 0.0 and not on_parent
     if on_table:
-        reason = "fell to table"
+        reason = "touches table" if on_parent else "fell to table"
     elif low or (config.max_drop is not None and drop > config.max_drop):
         reason = "dropped"
     elif not on_parent:
