@@ -65,14 +65,14 @@ class CloudsStage:
     def _fuse(self, state: FrameState) -> FrameState:
         """Add other cameras' above-table clusters that touch each object's cloud."""
         cfg, scene = self.config, state.scene
-        raw_others = scene.points[scene.view > 0]
+        seen_by_others = scene.view > 0
+        raw_others, raw_views = scene.points[seen_by_others], scene.view[seen_by_others]
         others = raw_others
         if state.table is not None:
             others = remove_table_points(others, state.table, cfg.table_margin)
         others = voxel_downsample(others, cfg.voxel)
         if len(others) == 0:
             return state
-        raw_views = scene.view[scene.view > 0]
         labels = dbscan_labels(others, cfg.dbscan_eps, cfg.dbscan_min_points)
 
         def grow(obj: ObjectResult, st: FrameState) -> ObjectResult:
