@@ -51,6 +51,10 @@ DEFAULT_MESHES = REPO.parent / "shared" / "data" / "meshes"
 DEFAULT_JSON = REPO / "benchmarks" / "results" / "physics.json"
 
 # Paper (Biza et al. 2023) Table 1, one demonstration: upright / arbitrary success %.
+# Its mug-on-tree row was measured on R-NDF's synthetic racks (`syn_rack_easy`, the
+# `tree_rack/` folder; the reference code's run script passes `--parent_class
+# syn_rack_easy`), each drawn at 0.25-0.35 of its normalized mesh like the mug, with
+# four fused cameras: not on `tree_simple` trees. See the README's physics section.
 PAPER = {
     "mug_on_tree": (86, 83),
     "bowl_on_mug": (82, 84),
