@@ -2,7 +2,8 @@
 
 Each trial draws unseen objects from a mesh folder laid out like `../shared/data/meshes`
 (ShapeNet mugs/bowls/bottles, Y up, rotated +90 deg about X and scaled to real sizes;
-`tree_simple/` trees; `box/` containers sized to the bottle), renders ONE noisy partial
+`tree_simple/` trees; `tree_rack/` racks sized to the mug as in R-NDF's evaluation;
+`box/` containers sized to the bottle), renders ONE noisy partial
 view of each object with the project's renderer (`recordings.synthetic`; `--views rndf`:
 the four fused views of R-NDF's evaluation cameras, as the paper's numbers were made;
 `--views all`: the whole true surface), fits the
@@ -59,6 +60,10 @@ PAPER = {
     "mug_on_tree": (86, 83),
     "bowl_on_mug": (82, 84),
     "bottle_in_container": (62, 60),
+    # The paper's "mug on tree" row was measured on R-NDF's synthetic racks (`syn_rack_easy`,
+    # here `tree_rack/`; the reference code's run script passes `--parent_class
+    # syn_rack_easy` and writes `mug_on_tree_*.txt`), so both tasks compare with that row.
+    "mug_on_rack": (86, 83),
 }
 GRASP_TARGET = 95  # issue 4: target grasp success on unseen objects, %
 FIT_RETRIES = 2  # refits of a fit under 0.5 confidence (`iw process --fit-retries`, off there)
@@ -78,6 +83,8 @@ TASKS = (
     Task("mug_on_tree", "mug", "tree", "tree_simple", "mug_on_tree", hang=True),
     Task("bowl_on_mug", "bowl", "mug", "mug", "bowl_on_mug"),
     Task("bottle_in_container", "bottle", "box", "box", "bottle_in_box"),
+    # last, so that the other tasks' draws (seeded by the task's index) stay as they were
+    Task("mug_on_rack", "mug", "rack", "tree_rack", "mug_on_rack", hang=True),
 )
 CONDITIONS = ("upright", "arbitrary")
 GRASP_CATEGORIES = ("mug", "bowl", "bottle")
@@ -139,6 +146,23 @@ def container_for(box: trimesh.Trimesh, child: trimesh.Trimesh, rng) -> trimesh.
     s_z = max(s_xy, 0.4 * child.extents[2] / ext[2])
     m = box.copy()
     m.apply_scale([s_xy, s_xy, s_z])
+    return canonical(m)
+
+
+# R-NDF's evaluation draws the scale of a mug and of a rack, each from 0.25-0.35 of its
+# normalized mesh (`scale_hl` in evaluate_relations_multi_ndf.py; the paper's run_warp.py
+# keeps it): the pair's relative size, which decides whether the peg passes the handle.
+RNDF_PAIR_SCALE = (0.25, 0.35)
+
+
+def rack_for(rack: trimesh.Trimesh, child_raw: trimesh.Trimesh, child: trimesh.Trimesh, rng):
+    """A rack sized to its mug as in R-NDF's evaluation: both normalized meshes drawn at
+    0.25-0.35 scale, then the pair scaled together so the mug has its real size. With
+    8-12 cm mugs that makes racks of about 11-25 cm, pegs 0.6-2.4 cm thick."""
+    s_mug, s_rack = rng.uniform(*RNDF_PAIR_SCALE, size=2)
+    per_unit = child.extents[2] / (s_mug * child_raw.extents[2])  # metres per R-NDF unit
+    m = rack.copy()
+    m.apply_scale(float(per_unit * s_rack))
     return canonical(m)
 
 
@@ -333,6 +357,8 @@ def placement_trial(task, condition, k, ctx) -> dict:
     parent_raw = ctx.raw(fp, task.parent_folder in Y_UP)
     if task.parent_folder == "box":
         parent = container_for(canonical(parent_raw), child, rng)
+    elif task.parent == "rack":
+        parent = rack_for(canonical(parent_raw), ctx.raw(fc, task.child in Y_UP), child, rng)
     else:
         parent = sized(canonical(parent_raw), task.parent, rng)
     T_parent = random_yaw_pose(rng, (0.0, 0.25))

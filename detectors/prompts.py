@@ -41,6 +41,8 @@ DEFAULT_SYNONYMS: dict[str, str] = {
     "book": "box",
     "mug tree": "tree",
     "mug stand": "tree",
+    "mug rack": "rack",
+    "cup rack": "rack",
 }
 
 

@@ -6,8 +6,8 @@ placements are derived from each canonical mesh's geometry by ray casting, never
 typed in by hand, so a rebuilt model gets matching demos with one command.
 
 Grasps (Panda hand): mug by rim and by handle, cup by rim, bowl by rim, bottle by
-body, box by a wall. Placements: mug on tree (handle on a branch), bowl on mug,
-bottle in box, each scored by how well it predicts itself from a partial-view fit of
+body, box by a wall. Placements: mug on tree (handle on a branch), mug on rack (on
+its peg), bowl on mug, bottle in box, each scored by how well it predicts itself from a partial-view fit of
 the child standing elsewhere (`initial_fit`). Run it again after `make models`: demos index the model's canonical
 points, and `tests/interaction` checks that every shipped demo matches its model.
 """
@@ -207,6 +207,36 @@ def _settle(child: Any, parent: Any, T: np.ndarray, direction: np.ndarray, gap: 
 
 def mug_on_tree(mug_model: Any, tree_model: Any) -> tuple[Any, Any]:
     """Mug hung by its handle on the tree's highest branch."""
+    child, parent, _, _ = _hang_on_rod(mug_model, tree_model)
+    return child, parent
+
+
+def mug_on_rack(mug_model: Any, rack_model: Any) -> tuple[Any, Any, np.ndarray]:
+    """Mug hung by its handle on the rack's rising peg, with the peg's points as the
+    release's support: a thick peg passes a mug close to the post, so the parent points
+    within the demo's 3 cm of the mug hold as much post as peg, and their axis is not the
+    peg's."""
+    child, parent, centre, d = _hang_on_rod(mug_model, rack_model)
+    p = parent.points_object.astype(np.float64)
+    rel = p - centre
+    along = rel @ d
+    across = np.linalg.norm(rel - np.outer(along, d), axis=1)
+    radius = float(np.median(across[(np.abs(along) < 0.01) & (across < 0.03)]))
+    # the whole arm out of the post, 5 mm clear of it: a short stretch of a thick peg
+    # has no clear principal direction (length under about 1.5 diameters)
+    foot = p[p[:, 2] < 0.1 * p[:, 2].max()]
+    post = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+    post_radius = float(np.percentile(np.linalg.norm(foot[:, :2] - post, axis=1), 90))
+    clear = np.linalg.norm(p[:, :2] - post, axis=1) > post_radius + 0.005
+    support = np.nonzero(clear & (along > -0.1) & (across < radius + 0.002))[0]
+    if len(support) < 10:
+        raise WarpError("build_demos: too few rack points along the peg at the hang")
+    return child, parent, support
+
+
+def _hang_on_rod(mug_model: Any, tree_model: Any) -> tuple[Any, Any, np.ndarray, np.ndarray]:
+    """The mug hung by its handle on the parent's highest rising rod (a tree's branch, a
+    rack's peg): the two fits, the hang point on the rod's axis and the rod's direction."""
     mug0 = canonical_fit(mug_model)
     tree = canonical_fit(tree_model)
     mesh = mug0.mesh("object")
@@ -249,7 +279,7 @@ def mug_on_tree(mug_model: Any, tree_model: Any) -> tuple[Any, Any]:
     T[:3, :3] = R
     T[:3, 3] = centre - R @ hole
     T = _settle(mug0, tree, T, -zc, 0.003)  # let the handle rest on the branch
-    return canonical_fit(mug_model, T), tree
+    return canonical_fit(mug_model, T), tree, centre, d
 
 
 def bowl_on_mug(bowl_model: Any, mug_model: Any) -> tuple[Any, Any]:
@@ -298,9 +328,11 @@ class PlaceSpec:
     name: str
     child: str
     parent: str
-    make: Callable[[Any, Any], tuple[Any, Any]]  # (child model, parent model) -> fits
+    # (child model, parent model) -> (child fit, parent fit[, support indices])
+    make: Callable[[Any, Any], tuple]
     release_lift: float  # m above the predicted pose the child is let go (drops only)
     release: str = "drop"  # "hang": let go at rest, mid-opening (warp.interaction.hang)
+    rod: dict | None = None  # hang: RodConfig fields the release's rod measurement changes
 
 
 # Set down from 1.5 cm, a child resting on or in its parent absorbs a single-view fit's
@@ -311,6 +343,19 @@ PLACEMENTS = (
     PlaceSpec("mug_on_tree", "mug", "tree", mug_on_tree, 0.005, release="hang"),
     PlaceSpec("bowl_on_mug", "bowl", "mug", bowl_on_mug, 0.015),
     PlaceSpec("bottle_in_box", "bottle", "box", bottle_in_box, 0.015),
+    # A rack's post stands within a few cm of the hang: measured on the default 3 cm either
+    # side and 2.5 cm around, the cylinder fit took the post for the peg on 3 of 12
+    # single views (R-NDF's racks); on 1.5 cm and 2 cm, 8 of 12 measured within 0.6 mm and
+    # none wrong (the rest not measured, so the fitted peg is kept).
+    PlaceSpec(
+        "mug_on_rack",
+        "mug",
+        "rack",
+        mug_on_rack,
+        0.005,
+        release="hang",
+        rod={"half_length": 0.015, "reach": 0.02},
+    ),
 )
 
 
@@ -388,7 +433,7 @@ def grasp_demo(spec: GraspSpec, model: Any, gripper: Any) -> GraspDemo:
 
 def place_demo(spec: PlaceSpec, child_model: Any, parent_model: Any) -> PlaceDemo:
     """One placement demo recorded on the two models' canonical shapes."""
-    child, parent = spec.make(child_model, parent_model)
+    child, parent, *support = spec.make(child_model, parent_model)
     return PlaceDemo.from_fits(
         child,
         parent,
@@ -399,8 +444,10 @@ def place_demo(spec: PlaceSpec, child_model: Any, parent_model: Any) -> PlaceDem
             "parent_model_fingerprint": model_fingerprint(parent_model),
             "release_lift": spec.release_lift,
             "release": spec.release,
+            **({"rod": spec.rod} if spec.rod else {}),
             "made_by": "warp.build_demos",
         },
+        support_indices=support[0] if support else None,
     )
 
 

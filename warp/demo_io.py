@@ -38,6 +38,12 @@ SCHEMAS: dict[str, dict[str, tuple[str, int, tuple[int | None, ...]]]] = {
         "T_parent_child": ("f", 2, (4, 4)),
     },
 }
+# Arrays a demo may hold (same notation); validated when present.
+OPTIONAL: dict[str, dict[str, tuple[str, int, tuple[int | None, ...]]]] = {
+    "grasp": {},
+    # a hang demo's rod: parent canonical points along the peg or branch the child hangs on
+    "place": {"support_indices": ("i", 1, ())},
+}
 REQUIRED_META = {
     "grasp": {"name": str, "category": str, "gripper": str, "width": float, "n_points": int},
     "place": {
@@ -121,8 +127,14 @@ def _validate(path: Path, kind: str, arrays: dict[str, np.ndarray], meta: dict) 
         ok = isinstance(val, typ) or (typ is float and isinstance(val, int))
         if not ok or isinstance(val, bool):
             raise WarpError(f"{path}: header field {key!r} missing or not {typ.__name__}")
-    for name, (dkind, ndim, trailing) in SCHEMAS[kind].items():
+    schema = {**SCHEMAS[kind], **OPTIONAL[kind]}
+    unknown = sorted(set(arrays) - set(schema))
+    if unknown:
+        raise WarpError(f"{path}: unknown array(s) {', '.join(map(repr, unknown))}")
+    for name, (dkind, ndim, trailing) in schema.items():
         if name not in arrays:
+            if name in OPTIONAL[kind]:
+                continue
             raise WarpError(f"{path}: array {name!r} missing")
         a = np.asarray(arrays[name])
         if a.dtype.kind != dkind or a.ndim != ndim:
@@ -155,6 +167,12 @@ def _validate(path: Path, kind: str, arrays: dict[str, np.ndarray], meta: dict) 
             raise WarpError(f"{path}: parent_indices and knn differ in length")
         _check_range(path, "knn", arrays["knn"], meta["n_child_points"])
         _check_range(path, "parent_indices", arrays["parent_indices"], meta["n_parent_points"])
+        if "support_indices" in arrays:
+            if arrays["support_indices"].shape[0] < 3:
+                raise WarpError(f"{path}: support_indices needs at least 3 points")
+            _check_range(
+                path, "support_indices", arrays["support_indices"], meta["n_parent_points"]
+            )
     for name in ("T_object_gripper", "T_parent_child"):
         if name in arrays:
             T = arrays[name]

@@ -153,3 +153,46 @@ def test_hang_release_round_trips_and_unknown_releases_are_refused(tmp_path, sha
     with pytest.raises(WarpError, match="unknown release 'throw'") as info:
         PlaceDemo.load(bad)
     assert str(bad) in str(info.value) and "\n" not in str(info.value)
+
+
+def test_rod_support_and_rod_config_round_trip_and_bad_ones_are_refused(tmp_path, shapes):
+    mug = shapes.make_fit("mug", *shapes.mug_points(shapes.MugShape()), np.eye(4))
+    tree = shapes.make_fit(
+        "tree", *shapes.tree_points(shapes.TreeShape()), shapes.pose(0, (0.08, 0.0, -0.18))
+    )
+    support = np.arange(20, 60, dtype=np.int64)
+    demo = PlaceDemo.from_fits(
+        mug,
+        tree,
+        name="rack",
+        metadata={"release": "hang", "rod": {"half_length": 0.015, "reach": 0.02}},
+        support_indices=support,
+    )
+    good = demo.save(tmp_path / "rack.npz")
+    back = PlaceDemo.load(good)
+    _same(demo, back)
+    np.testing.assert_array_equal(back.support_indices, support)
+    # a demo without them still loads, as None
+    assert PlaceDemo.load(_place_demo(shapes).save(tmp_path / "plain.npz")).support_indices is None
+    with np.load(good, allow_pickle=False) as npz:
+        meta = json.loads(npz[META_KEY].tobytes())
+    n = meta["n_parent_points"]
+    cases = {
+        "range": (dict(replace={"support_indices": np.array([1, 2, n])}), "support_indices"),
+        "few": (dict(replace={"support_indices": np.array([1, 2])}), "at least 3"),
+        "extra": (dict(replace={"surprise": np.zeros(3)}), "unknown array"),
+        "rod_field": (
+            dict(meta_update={"metadata": {**meta["metadata"], "rod": {"length": 1.0}}}),
+            "unknown field",
+        ),
+        "rod_value": (
+            dict(meta_update={"metadata": {**meta["metadata"], "rod": {"reach": -1}}}),
+            "bad reach",
+        ),
+    }
+    for name, (kw, expect) in cases.items():
+        bad = tmp_path / f"{name}.npz"
+        _rewrite(good, bad, **kw)
+        with pytest.raises(WarpError, match=expect) as info:
+            PlaceDemo.load(bad)
+        assert str(bad) in str(info.value) and "\n" not in str(info.value)

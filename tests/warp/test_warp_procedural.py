@@ -11,6 +11,7 @@ from warp.procedural import (
     CATEGORIES,
     PARAMS,
     MugParams,
+    RackParams,
     TreeParams,
     build,
     make_mesh,
@@ -31,7 +32,7 @@ def _first_hit(mesh: trimesh.Trimesh, origin, direction) -> np.ndarray | None:
 
 
 def test_category_list_matches_params():
-    assert CATEGORIES == ("mug", "cup", "bowl", "bottle", "box", "tree")
+    assert CATEGORIES == ("mug", "cup", "bowl", "bottle", "box", "tree", "rack")
     assert set(PARAMS) == set(CATEGORIES)
 
 
@@ -70,6 +71,8 @@ def test_realistic_sizes():
         assert 0.15 <= bottle.extents[2] <= 0.30
         tree = make_mesh("tree", seed=seed)
         assert 0.25 <= tree.extents[2] <= 0.40
+        rack = make_mesh("rack", seed=seed)
+        assert 0.14 <= rack.extents[2] <= 0.26
         box = sample_params("box", seed)
         # Inner plan room for the widest bottle (diameter 9 cm) with a margin.
         assert min(box.length, box.width) - 2 * box.wall > 0.1
@@ -186,3 +189,43 @@ def test_tree_first_branch_is_highest_and_posts_reach_far():
         assert h[0] == max(h)
         if not p.base:
             assert 0.35 * p.height <= p.branch_length[0] <= 0.55 * p.height
+
+
+def _ray_hit(mesh, origin, direction) -> bool:
+    locs, _, _ = mesh.ray.intersects_location([origin], [direction])
+    return len(locs) > 0
+
+
+def test_rack_peg_rises_along_x_through_the_post():
+    """One peg, thinner than the post, crossing it and rising towards +x at the drawn
+    elevation; nothing of it on the -x side but the short stub below the crossing."""
+    for s in range(8):
+        p = sample_params("rack", s)
+        assert p.peg_radius < p.post_radius
+        assert np.deg2rad(35) <= p.peg_elevation <= np.deg2rad(55)
+        mesh = build(p)
+        assert mesh.is_watertight
+        v = mesh.vertices
+        foot = v[v[:, 2] < 0.05 * p.height]
+        post = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+        a, b = p.peg_segment()
+        tip = b + np.array([post[0], post[1], 0.0])
+        # the highest point far out along +x is the peg's tip cap
+        out = v[v[:, 0] - post[0] > p.post_radius + p.peg_radius]
+        assert out[:, 0].max() == pytest.approx(tip[0] + p.peg_radius, abs=2e-3)
+        # a ray across the peg halfway out meets it; one beside it does not
+        mid = 0.5 * (a + b) + np.array([post[0], post[1], 0.0])
+        if mid[0] - post[0] > p.post_radius + 2 * p.peg_radius:
+            assert _ray_hit(mesh, mid + [0, -0.2, 0], [0, 1, 0])
+            assert not _ray_hit(mesh, mid + [0, -0.2, 3 * p.peg_radius], [0, 1, 0])
+
+
+def test_rack_refuses_impossible_parameters():
+    with pytest.raises(WarpError, match="peg thicker than the post"):
+        RackParams(peg_radius=0.02, post_radius=0.01)
+    with pytest.raises(WarpError, match="reaches the table"):
+        RackParams(peg_height=0.2, stub_length=0.2)
+    with pytest.raises(WarpError, match="does not reach out"):
+        RackParams(peg_length=0.01)
+    with pytest.raises(WarpError, match="peg_elevation"):
+        make_mesh("rack", seed=0, peg_elevation=1.5)

@@ -13,6 +13,7 @@ point sampling, `k` = 10 anchors per virtual point, mean of anchor + offset).
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +25,7 @@ from scipy.spatial import cKDTree
 from warp.demo_io import read_demo, write_demo
 from warp.errors import WarpError
 from warp.interaction.common import farthest_point_indices, inverse, jsonable
-from warp.interaction.hang import hang_release
+from warp.interaction.hang import RodConfig, hang_release
 from warp.kabsch import kabsch, transform_points
 from warp.raycast import occupied, raycasting_scene
 from warp.results import Placement, ShapeFit
@@ -58,6 +59,10 @@ class PlaceDemo:
     T_parent_child: np.ndarray  # (4, 4) demonstrated pose of the child in the parent frame
     self_error: float  # metres: how well the demo predicts itself from its initial state
     metadata: dict = field(default_factory=dict)
+    # hang demos: parent canonical points along the rod the child hangs on (its axis is
+    # the release's); None: the interaction points' own axis (a thin branch, where the
+    # points within `delta` of the mug lie along it; a thick peg next to a post needs these)
+    support_indices: np.ndarray | None = None
 
     @classmethod
     def from_fits(
@@ -69,6 +74,7 @@ class PlaceDemo:
         name: str = "place",
         config: PlaceDemoConfig = PlaceDemoConfig(),
         metadata: dict | None = None,
+        support_indices: np.ndarray | None = None,
     ) -> PlaceDemo:
         """Record a demo from the child and parent fits at release (world frame).
 
@@ -116,6 +122,9 @@ class PlaceDemo:
             T_parent_child=T_parent_child,
             self_error=0.0,
             metadata={"delta": config.delta, "k": k, **(metadata or {})},
+            support_indices=None
+            if support_indices is None
+            else np.asarray(support_indices, dtype=np.int64),
         )
         probe = initial_child_fit if initial_child_fit is not None else child_fit
         predicted = demo.transfer(probe, parent_fit, resolve=False, lift=0.0).T_world_child
@@ -172,12 +181,18 @@ class PlaceDemo:
         rms = float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
         hang = resolve and self.metadata.get("release") == "hang"
         if hang:
+            support = (
+                target
+                if self.support_indices is None
+                else np.asarray(parent_fit.points[self.support_indices], dtype=np.float64)
+            )
             T_world_child = hang_release(
                 T_world_child,
                 child_fit,
                 parent_fit,
-                target,
+                support,
                 observed=parent_cloud,
+                rod_config=rod_config(self.metadata),
             )
         elif resolve:
             T_world_child = resolve_penetration(T_world_child, child_fit, parent_fit)
@@ -203,6 +218,8 @@ class PlaceDemo:
             "parent_indices": np.asarray(self.parent_indices, dtype=np.int64),
             "T_parent_child": np.asarray(self.T_parent_child, dtype=np.float64),
         }
+        if self.support_indices is not None:
+            arrays["support_indices"] = np.asarray(self.support_indices, dtype=np.int64)
         meta = {
             "name": self.name,
             "child_category": self.child_category,
@@ -232,6 +249,7 @@ class PlaceDemo:
         meta = dict(m.get("metadata") or {})
         if meta.get("release", "drop") not in RELEASES:
             raise WarpError(f"unknown release {meta['release']!r} ({' or '.join(RELEASES)})")
+        rod_config(meta)  # refuses a bad "rod" entry on load, not at the first transfer
         return cls(
             name=m["name"],
             child_category=m["child_category"],
@@ -244,7 +262,34 @@ class PlaceDemo:
             T_parent_child=a["T_parent_child"].astype(np.float64),
             self_error=float(m["self_error"]),
             metadata=meta,
+            support_indices=a["support_indices"].astype(np.int64)
+            if "support_indices" in a
+            else None,
         )
+
+
+def rod_config(metadata: dict) -> RodConfig:
+    """The hang release's rod measurement for a demo: `RodConfig` with the fields its
+    `metadata["rod"]` names replaced (a rack's thick peg next to its post is measured on a
+    shorter, narrower stretch than a tree's thin branch). WarpError for unknown fields or
+    values that are not positive numbers."""
+    given = metadata.get("rod") or {}
+    if not isinstance(given, dict):
+        raise WarpError(f"demo metadata 'rod' must be a mapping, got {type(given).__name__}")
+    fields = {f.name: f for f in dataclasses.fields(RodConfig)}
+    unknown = sorted(set(given) - set(fields))
+    if unknown:
+        raise WarpError(f"demo metadata 'rod': unknown field(s) {', '.join(unknown)}")
+    for key, value in given.items():
+        ok = isinstance(value, int | float) and not isinstance(value, bool) and value > 0
+        if key == "radius_bounds":
+            ok = isinstance(value, list | tuple) and len(value) == 2
+            ok = ok and all(isinstance(v, int | float) and v > 0 for v in value)
+            ok = ok and value[0] < value[1]
+        if not ok or (isinstance(value, float) and not np.isfinite(value)):
+            raise WarpError(f"demo metadata 'rod': bad {key} {value!r}")
+    values = {k: tuple(v) if k == "radius_bounds" else v for k, v in given.items()}
+    return dataclasses.replace(RodConfig(), **values)
 
 
 def resolve_penetration(

@@ -2,7 +2,7 @@
 
 Every builder returns a watertight `trimesh.Trimesh` in metres, Z up, resting on z = 0,
 its bounding box centred in x and y (a mug's handle points along +x, a tree's first
-branch along +x). The same category, seed and overrides always give the same mesh.
+branch and a rack's rising peg along +x). The same category, seed and overrides always give the same mesh.
 
     >>> from warp.procedural import make_mesh
     >>> mug = make_mesh("mug", seed=3)                  # a random mug
@@ -21,6 +21,7 @@ import trimesh
 from warp.errors import WarpError
 from warp.procedural.bottle import BottleParams, build_bottle
 from warp.procedural.box import BoxParams, build_box
+from warp.procedural.rack import RackParams, build_rack
 from warp.procedural.tree import TreeParams, build_tree
 from warp.procedural.vessels import (
     BowlParams,
@@ -31,7 +32,7 @@ from warp.procedural.vessels import (
     build_mug,
 )
 
-CATEGORIES: tuple[str, ...] = ("mug", "cup", "bowl", "bottle", "box", "tree")
+CATEGORIES: tuple[str, ...] = ("mug", "cup", "bowl", "bottle", "box", "tree", "rack")
 
 PARAMS: dict[str, type] = {
     "mug": MugParams,
@@ -40,6 +41,7 @@ PARAMS: dict[str, type] = {
     "bottle": BottleParams,
     "box": BoxParams,
     "tree": TreeParams,
+    "rack": RackParams,
 }
 
 _BUILDERS: dict[type, Callable[[Any], trimesh.Trimesh]] = {
@@ -49,6 +51,7 @@ _BUILDERS: dict[type, Callable[[Any], trimesh.Trimesh]] = {
     BottleParams: build_bottle,
     BoxParams: build_box,
     TreeParams: build_tree,
+    RackParams: build_rack,
 }
 
 
@@ -98,6 +101,7 @@ __all__ = [
     "BoxParams",
     "CupParams",
     "MugParams",
+    "RackParams",
     "TreeParams",
     "build",
     "build_bottle",
@@ -105,6 +109,7 @@ __all__ = [
     "build_box",
     "build_cup",
     "build_mug",
+    "build_rack",
     "build_tree",
     "make_mesh",
     "sample_params",
