@@ -83,3 +83,50 @@ def test_mug_on_rack_threads_the_peg_through_another_handle() -> None:
     assert gap > rack_p.peg_radius - 0.003, f"the peg sits {1000 * gap:.1f} mm from the mug"
     # the mug left where it stood is not threaded: the check can fail
     assert _encircled(mug, start, d, length) < 0.8
+
+
+@pytest.mark.slow
+def test_process_hangs_the_seen_mug_on_the_seen_rack(tmp_path, capsys) -> None:
+    """`iw process` on a rendered mug and rack (one view; the renderer's masks, so that this
+    tests fitting and placing, not detection) writes a placement from the shipped rack demo
+    that threads the true peg through the true handle."""
+    from pipeline.cli import main
+    from pipeline.sinks.annotations import read_annotations
+    from recordings import open_recording
+
+    seed = 2  # `iw record synthetic` draws make_mesh(name, seed * 1000 + k)
+    mug_p, rack_p = sample_params("mug", seed * 1000), sample_params("rack", seed * 1000 + 1)
+    opening = mug_p.handle_reach * (1 - abs(mug_p.handle_skew)) - mug_p.handle_thickness
+    assert opening - mug_p.wall / 2 > 2 * rack_p.peg_radius + 0.006, "the peg cannot pass"
+    rec, ann = tmp_path / "scene.mcap", tmp_path / "ann.jsonl"
+    rc = main(["record", "synthetic", "--out", str(rec), "--objects", "mug,rack", "--frames",
+               "1", "--seed", str(seed)])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    rc = main(["process", str(rec), "--detector", "masks", "--categories", "mug,rack",
+               "--annotations", str(ann), "--quiet"])  # fmt: skip
+    assert rc == 0, capsys.readouterr().err
+    (frame,) = read_annotations(ann)
+    by_label = {o["label"]: o for o in frame["objects"] if o["status"] == "ok"}
+    assert set(by_label) == {"mug", "rack"}, frame["objects"]
+    (placed,) = frame["placements"]
+    assert placed["demo"] == "mug_on_rack"
+    assert (placed["child"], placed["parent"]) == (by_label["mug"]["id"], by_label["rack"]["id"])
+    with open_recording(rec) as r:
+        gt = next(iter(r)).ground_truth
+    truth = {}
+    for label, params in (("mug", mug_p), ("rack", rack_p)):
+        i = gt.labels.index(label)
+        T = np.asarray(gt.poses[i]) @ np.diag([*gt.scales[i], 1.0])
+        truth[label] = (build(params), T)
+    mesh, T_mug = truth["mug"]
+    motion = np.asarray(placed["pose"]) @ np.linalg.inv(np.asarray(by_label["mug"]["pose"]))
+    moved = mesh.copy()
+    moved.apply_transform(motion @ T_mug)
+    rack_mesh, T_rack = truth["rack"]
+    start, d = _peg_axis(rack_p, rack_mesh)
+    start = trimesh.transform_points(start[None], T_rack)[0]
+    d = T_rack[:3, :3] @ d
+    d /= np.linalg.norm(d)
+    length = float(np.linalg.norm(np.subtract(*rack_p.peg_segment())))
+    share = _encircled(moved, start, d, length)
+    assert share >= 0.95, f"the handle goes round the peg on only {share:.0%} of the rays"
