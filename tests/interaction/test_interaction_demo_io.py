@@ -168,6 +168,8 @@ def test_rod_support_and_rod_config_round_trip_and_bad_ones_are_refused(tmp_path
         metadata={"release": "hang", "rod": {"half_length": 0.015, "reach": 0.02}},
         support_indices=support,
     )
+    with pytest.raises(WarpError, match="support_indices"):
+        PlaceDemo.from_fits(mug, tree, name="bad", support_indices=[0, 1, tree.points.shape[0]])
     good = demo.save(tmp_path / "rack.npz")
     back = PlaceDemo.load(good)
     _same(demo, back)

@@ -90,6 +90,13 @@ class PlaceDemo:
         """
         child_w = np.asarray(child_fit.points, dtype=np.float64)
         parent_w = np.asarray(parent_fit.points, dtype=np.float64)
+        if support_indices is not None:
+            sup = np.asarray(support_indices)
+            if sup.ndim != 1 or len(sup) < 3 or sup.min() < 0 or sup.max() >= len(parent_w):
+                raise WarpError(
+                    f"placement demo: support_indices must be >= 3 indices into the parent's "
+                    f"{len(parent_w)} points"
+                )
         dist, j = cKDTree(parent_w).query(child_w, distance_upper_bound=config.delta)
         near = np.isfinite(dist)
         if near.sum() < 3:
