@@ -55,15 +55,13 @@ DEFAULT_JSON = REPO / "benchmarks" / "results" / "physics.json"
 # Its mug-on-tree row was measured on R-NDF's synthetic racks (`syn_rack_easy`, the
 # `tree_rack/` folder; the reference code's run script passes `--parent_class
 # syn_rack_easy`), each drawn at 0.25-0.35 of its normalized mesh like the mug, with
-# four fused cameras: not on `tree_simple` trees. See the README's physics section.
+# four fused cameras, not on `tree_simple` trees (the run script writes it to
+# `mug_on_tree_*.txt`). See the README's physics section.
 PAPER = {
     "mug_on_tree": (86, 83),
     "bowl_on_mug": (82, 84),
     "bottle_in_container": (62, 60),
-    # The paper's "mug on tree" row was measured on R-NDF's synthetic racks (`syn_rack_easy`,
-    # here `tree_rack/`; the reference code's run script passes `--parent_class
-    # syn_rack_easy` and writes `mug_on_tree_*.txt`), so both tasks compare with that row.
-    "mug_on_rack": (86, 83),
+    "mug_on_rack": (86, 83),  # the same row: both tasks compare with it
 }
 GRASP_TARGET = 95  # issue 4: target grasp success on unseen objects, %
 FIT_RETRIES = 2  # refits of a fit under 0.5 confidence (`iw process --fit-retries`, off there)
@@ -158,7 +156,8 @@ RNDF_PAIR_SCALE = (0.25, 0.35)
 def rack_for(rack: trimesh.Trimesh, child_raw: trimesh.Trimesh, child: trimesh.Trimesh, rng):
     """A rack sized to its mug as in R-NDF's evaluation: both normalized meshes drawn at
     0.25-0.35 scale, then the pair scaled together so the mug has its real size. With
-    8-12 cm mugs that makes racks of about 11-25 cm, pegs 0.6-2.4 cm thick."""
+    8-12 cm mugs and the `tree_rack` meshes that makes racks of 9-36 cm (about 19 cm for
+    a 10 cm mug), pegs about 1-2 cm thick."""
     s_mug, s_rack = rng.uniform(*RNDF_PAIR_SCALE, size=2)
     per_unit = child.extents[2] / (s_mug * child_raw.extents[2])  # metres per R-NDF unit
     m = rack.copy()

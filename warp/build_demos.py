@@ -222,16 +222,24 @@ def mug_on_rack(mug_model: Any, rack_model: Any) -> tuple[Any, Any, np.ndarray]:
     along = rel @ d
     across = np.linalg.norm(rel - np.outer(along, d), axis=1)
     radius = float(np.median(across[(np.abs(along) < 0.01) & (across < 0.03)]))
-    # the whole arm out of the post, 5 mm clear of it: a short stretch of a thick peg
-    # has no clear principal direction (length under about 1.5 diameters)
-    foot = p[p[:, 2] < 0.1 * p[:, 2].max()]
-    post = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+    # the peg 5 mm clear of the post (the rising arm, and the few stub points past the
+    # post on the same axis): a short stretch of a thick peg has no clear principal
+    # direction (length under about 1.5 diameters)
+    post, foot = _post_axis(p)
     post_radius = float(np.percentile(np.linalg.norm(foot[:, :2] - post, axis=1), 90))
     clear = np.linalg.norm(p[:, :2] - post, axis=1) > post_radius + 0.005
     support = np.nonzero(clear & (along > -0.1) & (across < radius + 0.002))[0]
     if len(support) < 10:
         raise WarpError("build_demos: too few rack points along the peg at the hang")
     return child, parent, support
+
+
+def _post_axis(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(xy of the post's axis, the foot points): the centre of the points in the lowest
+    10 % of the height. The frame is centred on the bounding box, which a long branch
+    or peg pulls off the post."""
+    foot = points[points[:, 2] < 0.1 * points[:, 2].max()]
+    return 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0)), foot
 
 
 def _hang_on_rod(mug_model: Any, tree_model: Any) -> tuple[Any, Any, np.ndarray, np.ndarray]:
@@ -254,8 +262,7 @@ def _hang_on_rod(mug_model: Any, tree_model: Any) -> tuple[Any, Any, np.ndarray,
     # centred on the bounding box, which a long branch pulls off the post); take the
     # highest branch's tip region
     p = tree.points_object.astype(np.float64)
-    foot = p[p[:, 2] < 0.1 * p[:, 2].max()]
-    axis = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+    axis, _ = _post_axis(p)
     r = np.linalg.norm(p[:, :2] - axis, axis=1)
     far = p[r > 0.5 * r.max()]
     tip = far[np.argmax(far[:, 2] + 0.3 * r[r > 0.5 * r.max()])]

@@ -283,8 +283,8 @@ def rod_config(metadata: dict) -> RodConfig:
     given = metadata.get("rod") or {}
     if not isinstance(given, dict):
         raise WarpError(f"demo metadata 'rod' must be a mapping, got {type(given).__name__}")
-    fields = {f.name: f for f in dataclasses.fields(RodConfig)}
-    unknown = sorted(set(given) - set(fields))
+    fields = {f.name for f in dataclasses.fields(RodConfig)}
+    unknown = sorted(set(given) - fields)
     if unknown:
         raise WarpError(f"demo metadata 'rod': unknown field(s) {', '.join(unknown)}")
     for key, value in given.items():
