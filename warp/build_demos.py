@@ -353,7 +353,10 @@ PLACEMENTS = (
     # A rack's post stands within a few cm of the hang: measured on the default 3 cm either
     # side and 2.5 cm around, the cylinder fit took the post for the peg on 3 of 12
     # single views (R-NDF's racks); on 1.5 cm and 2 cm, 8 of 12 measured within 0.6 mm and
-    # none wrong (the rest not measured, so the fitted peg is kept).
+    # none wrong (the rest not measured, so the fitted peg is kept). The seen points that
+    # the fitted post explains are left out too (`RodConfig.explained`): on the physics
+    # benchmark's 100 upright rack views, rods within 2 mm and 3 degrees of the true peg
+    # 66 -> 78, and the one measured 20 mm off (on the post) gone.
     PlaceSpec(
         "mug_on_rack",
         "mug",
@@ -361,7 +364,7 @@ PLACEMENTS = (
         mug_on_rack,
         0.005,
         release="hang",
-        rod={"half_length": 0.015, "reach": 0.02},
+        rod={"half_length": 0.015, "reach": 0.02, "explained": 0.005},
     ),
 )
 

@@ -243,3 +243,77 @@ def test_placement_stage_measures_the_branch_on_the_trees_cloud(models, shapes) 
     expected = demo.transfer(mug, tree, parent_cloud=seen.astype(np.float32)).T_world_child
     np.testing.assert_allclose(placed.T_world_child, expected, atol=1e-9)
     assert np.linalg.norm(placed.T_world_child[:3, 3] - b["on_fit"][:3, 3]) > 0.007
+
+
+def _cylinder(rng, centre, axis, radius, half, n):
+    """Points all round a cylinder's side (`half` metres each way along its axis)."""
+    axis = axis / np.linalg.norm(axis)
+    e1 = np.cross(axis, [1.0, 0.0, 0.0] if abs(axis[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    t = rng.uniform(-half, half, n)
+    phi = rng.uniform(0, 2 * np.pi, n)
+    normal = np.cos(phi)[:, None] * e1 + np.sin(phi)[:, None] * e2
+    return centre + t[:, None] * axis + radius * normal, normal
+
+
+def test_rod_points_leave_the_post_out_of_the_peg_measurement() -> None:
+    """A rack seen from one side: a 14 mm post and a 6 mm peg rising through it at 45
+    degrees, the mug hung where the peg's measuring window reaches the post. The fitted
+    parent (the true shape, 3 mm off) explains the post's seen points, which are dropped,
+    and keeps the peg's; the peg measured on what is left is within 1.5 mm and 3 degrees
+    of the true one, where measured on every seen point it is the post (5+ mm off) or
+    nothing."""
+    from warp.interaction.hang import RodConfig, measure_rod, rod_points
+
+    rng = np.random.default_rng(5)
+    cfg = RodConfig(half_length=0.015, reach=0.02, explained=0.005)  # the rack demo's
+    peg_axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    cross = np.array([0.0, 0.0, 0.1])  # the peg's axis meets the post's here
+    camera = np.array([0.3, -1.0, 0.4])
+    found = 0
+    for trial in range(8):
+        turn = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+        a = turn @ peg_axis
+        post_pts, post_n = _cylinder(
+            rng, np.array([0.0, 0.0, 0.1]), np.array([0, 0, 1.0]), 0.014, 0.1, 6000
+        )
+        peg_pts, peg_n = _cylinder(rng, cross + 0.05 * a, a, 0.006, 0.05, 3000)
+        cam = turn @ camera
+        post_seen = post_pts[post_n @ cam > 0]
+        post_seen = post_seen[np.linalg.norm(post_seen - cross - 0.014 * a, axis=1) > 0.008]
+        peg_seen = peg_pts[peg_n @ cam > 0]
+        peg_seen = peg_seen[np.linalg.norm(peg_seen[:, :2], axis=1) > 0.014]  # out of the post
+        seen = np.vstack([post_seen, peg_seen])
+        seen += rng.normal(scale=0.001, size=seen.shape)
+        is_post = np.arange(len(seen)) < len(post_seen)
+        fitted = np.vstack([post_pts, peg_pts]) + 0.003 * (turn @ np.array([0.0, 1.0, 0.0]))
+        centre = cross + 0.037 * a  # 26 mm out from the post's axis
+        near = np.linalg.norm(fitted - centre, axis=1) < 0.03
+        support = fitted[near & (np.linalg.norm(fitted[:, :2], axis=1) > 0.019)]
+        kept = {tuple(p) for p in rod_points(seen, fitted, support, cfg)}
+        d = seen - centre
+        along = d @ a
+        window = np.abs(along) < cfg.half_length
+        window &= np.linalg.norm(d - np.outer(along, a), axis=1) < cfg.reach
+        left = np.array([tuple(p) in kept for p in seen])
+        assert window[is_post].sum() > 20  # the window does reach the post ...
+        assert left[window & is_post].mean() < 0.4  # ... whose points are mostly dropped
+        assert left[window & ~is_post].mean() > 0.9  # and the peg's kept
+        kept = seen[left]
+        off = np.cross(a, [0.0, 0.0, 1.0])
+        off /= np.linalg.norm(off)
+        fitted_axis = Rotation.from_rotvec(0.15 * off).as_matrix() @ a
+        rod = measure_rod(kept, centre + 0.004 * off, fitted_axis, cfg)
+        raw = measure_rod(seen, centre + 0.004 * off, fitted_axis, cfg)
+        # on every seen point, the post takes the measurement over (or nothing is measured)
+        if raw is not None:
+            assert np.linalg.norm(np.cross(raw.centre - cross, a)) > 0.005
+        if rod is None:
+            continue
+        found += 1
+        q = rod.centre - cross
+        assert np.linalg.norm(q - (q @ a) * a) < 0.0015, trial
+        assert np.degrees(np.arccos(min(1.0, abs(rod.axis @ a)))) < 3.0, trial
+    assert found >= 6
+    assert len(rod_points(seen, fitted, support)) == len(seen)  # off by default

@@ -77,6 +77,13 @@ class RodConfig:
     max_shift: float = 0.03
     max_residual: float = 0.0015
     min_inliers: float = 0.7
+    # With `explained` > 0, observed points within it of the fitted parent's points
+    # farther than `near_support` from the support (a rack's post, a tree's trunk) are
+    # that part's, not the rod's, and left out (`rod_points`): left in, they pulled
+    # one-view rack measurements onto the post. Off by default: on the benchmark's trees
+    # it moved mug-on-tree arbitrary 60 -> 53 under R-NDF's physics (upright 71 -> 72).
+    explained: float = 0.0
+    near_support: float = 0.01
 
 
 def measure_rod(
@@ -145,6 +152,34 @@ def measure_rod(
     ):
         return None
     return Rod(centre=c, axis=a * np.sign(a @ a0), radius=r, points=len(p))
+
+
+def rod_points(
+    observed: np.ndarray,
+    parent_points: np.ndarray,
+    support: np.ndarray,
+    config: RodConfig = RodConfig(),
+) -> np.ndarray:
+    """The observed points (world, (N, 3)) that the rest of the fitted parent does not
+    explain: those farther than `config.explained` from every fitted parent point that
+    lies over `config.near_support` from the `support` points (`explained` 0: all of
+    them). Measuring the rod on these keeps a post next to it out of the cylinder fit. Rack views, seed 3: rods
+    measured within 2 mm and 3 degrees of the true peg 66 -> 78 of 100, the one measured
+    20 mm off gone."""
+    from scipy.spatial import cKDTree
+
+    p = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
+    p = p[np.isfinite(p).all(axis=1)]
+    if config.explained <= 0:
+        return p
+    parent = np.asarray(parent_points, dtype=np.float64).reshape(-1, 3)
+    sup = np.asarray(support, dtype=np.float64).reshape(-1, 3)
+    if not len(p) or not len(sup):
+        return p
+    rest = parent[cKDTree(sup).query(parent)[0] > config.near_support]
+    if not len(rest):
+        return p
+    return p[cKDTree(rest).query(p)[0] > config.explained]
 
 
 def rod_correction(centre: np.ndarray, axis: np.ndarray, rod: Rod) -> np.ndarray:
@@ -217,7 +252,12 @@ def hang_release(
     if found is None:
         return T
     centre, axis = found
-    rod = None if observed is None else measure_rod(observed, centre, axis, rod_config)
+    rod = None
+    if observed is not None:
+        seen = observed
+        if rod_config.explained > 0:
+            seen = rod_points(observed, parent_fit.points, support, rod_config)
+        rod = measure_rod(seen, centre, axis, rod_config)
     M = np.eye(4)
     if rod is not None:
         M = rod_correction(centre, axis, rod)
