@@ -60,6 +60,10 @@ class ClusterParams:
     min_cluster_points: int = 60  # after voxels
     min_object_height: float = 0.02
     min_object_extent: float = 0.03
+    # a cluster this tall may be narrower (down to `min_tall_extent`): a tree's trunk or a
+    # rack's post holds most of its points, so its 2-98 % extent is the trunk's 1.5-3 cm
+    tall_height: float = 0.1
+    min_tall_extent: float = 0.01
     max_base_height: float = 0.05  # a cluster's lowest point must be this close to the table
     max_extent: float = 0.45
     hull_margin: float = 0.0  # clusters must stand inside the table inliers' 2-D hull
@@ -184,7 +188,10 @@ def find_clusters(
         ext = _horizontal_extents(local[:, :2])
         if base > params.max_base_height or height > params.max_height:
             continue
-        if ext[0] > params.max_extent or ext[0] < params.min_object_extent:
+        narrow = (
+            params.min_tall_extent if height >= params.tall_height else params.min_object_extent
+        )
+        if ext[0] > params.max_extent or ext[0] < narrow:
             continue
         if height < params.min_object_height:
             continue

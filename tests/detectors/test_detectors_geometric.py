@@ -102,3 +102,25 @@ def test_touching_objects_of_one_colour_stay_one_cluster(tabletop_frame):
     frame = _touching_boxes_frame(tabletop_frame, ((200, 40, 30), (200, 40, 30)))
     table = find_table(frame, seed=0)
     assert len(find_clusters(frame, table)) == 1
+
+
+def test_a_tall_narrow_tree_is_found():
+    """A procedural mug tree seen edge on (`iw record synthetic --objects mug,tree --seed
+    2`): its trunk holds most of its points, so its 2-98 % horizontal extent is 2.4 cm,
+    under the 3 cm minimum for objects; tall clusters (>= 10 cm) may be 1 cm wide."""
+    import dataclasses
+
+    from detectors.geometric import ClusterParams
+    from recordings.example import procedural_scene
+
+    frame = procedural_scene(["mug", "tree"], seed=2)[0]
+    table = find_table(frame, seed=0)
+    assert table is not None
+    gt = frame.ground_truth
+    truth = gt.instance_mask == 1 + gt.labels.index("tree")
+    clusters = find_clusters(frame, table)
+    assert max(_iou(c.mask, truth) for c in clusters) > 0.8
+    tree = max(clusters, key=lambda c: _iou(c.mask, truth))
+    assert tree.height > 0.2 and tree.extents[0] < 0.03
+    no_tall = dataclasses.replace(ClusterParams(), tall_height=1.0)
+    assert all(_iou(c.mask, truth) < 0.5 for c in find_clusters(frame, table, no_tall))
