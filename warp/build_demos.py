@@ -340,6 +340,7 @@ class PlaceSpec:
     release_lift: float  # m above the predicted pose the child is let go (drops only)
     release: str = "drop"  # "hang": let go at rest, mid-opening (warp.interaction.hang)
     rod: dict | None = None  # hang: RodConfig fields the release's rod measurement changes
+    hang_lift: float = 0.0  # hang: m above the rest pose the child is let go
 
 
 # Set down from 1.5 cm, a child resting on or in its parent absorbs a single-view fit's
@@ -365,6 +366,11 @@ PLACEMENTS = (
         0.005,
         release="hang",
         rod={"half_length": 0.015, "reach": 0.02, "explained": 0.005},
+        # Let go 4 mm above the rest pose: at rest on the peg, the mug's V-HACD hulls start
+        # in contact and the simulator's push-apart kicks the 10 g mug of R-NDF's physics
+        # off the peg (a 1 mm jitter of the same release changed the outcome). Four views,
+        # arbitrary starts, R-NDF's physics: 75 -> 82 (2 mm) -> 87 (4 mm); ours 20 -> 24 / 22.
+        hang_lift=0.004,
     ),
 )
 
@@ -455,6 +461,7 @@ def place_demo(spec: PlaceSpec, child_model: Any, parent_model: Any) -> PlaceDem
             "release_lift": spec.release_lift,
             "release": spec.release,
             **({"rod": spec.rod} if spec.rod else {}),
+            **({"hang_lift": spec.hang_lift} if spec.hang_lift else {}),
             "made_by": "warp.build_demos",
         },
         support_indices=support[0] if support else None,

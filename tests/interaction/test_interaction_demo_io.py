@@ -191,6 +191,14 @@ def test_rod_support_and_rod_config_round_trip_and_bad_ones_are_refused(tmp_path
             dict(meta_update={"metadata": {**meta["metadata"], "rod": {"reach": -1}}}),
             "bad reach",
         ),
+        "hang_lift": (
+            dict(meta_update={"metadata": {**meta["metadata"], "hang_lift": -0.004}}),
+            "hang_lift",
+        ),
+        "hang_lift_text": (
+            dict(meta_update={"metadata": {**meta["metadata"], "hang_lift": "4 mm"}}),
+            "hang_lift",
+        ),
     }
     for name, (kw, expect) in cases.items():
         bad = tmp_path / f"{name}.npz"

@@ -317,3 +317,23 @@ def test_rod_points_leave_the_post_out_of_the_peg_measurement() -> None:
         assert np.degrees(np.arccos(min(1.0, abs(rod.axis @ a)))) < 3.0, trial
     assert found >= 6
     assert len(rod_points(seen, fitted, support)) == len(seen)  # off by default
+
+
+def test_hang_lift_lets_the_child_go_above_its_rest_pose(models) -> None:
+    """A hang demo's `metadata["hang_lift"]` raises the released pose by exactly that
+    along the parent's up axis and changes nothing else; without it the pose is the rest
+    pose (the shipped mug on rack lets go 4 mm up, mug on tree at rest)."""
+    import dataclasses
+
+    demo = next(d for d in place_demos() if d.name == "mug_on_tree")
+    assert "hang_lift" not in demo.metadata
+    rack = next(d for d in place_demos() if d.name == "mug_on_rack")
+    assert rack.metadata["hang_lift"] == pytest.approx(0.004)
+    mug, tree = canonical_fit(models["mug"]), canonical_fit(models["tree"])
+    rest = demo.transfer(mug, tree).T_world_child
+    lifted = dataclasses.replace(demo, metadata={**demo.metadata, "hang_lift": 0.004})
+    up = lifted.transfer(mug, tree).T_world_child
+    np.testing.assert_allclose(up[:3, :3], rest[:3, :3], atol=1e-12)
+    np.testing.assert_allclose(
+        up[:3, 3] - rest[:3, 3], 0.004 * tree.T_world_object[:3, 2], atol=1e-12
+    )

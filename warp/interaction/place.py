@@ -204,7 +204,11 @@ class PlaceDemo:
         elif resolve:
             T_world_child = resolve_penetration(T_world_child, child_fit, parent_fit)
         if lift is None:
-            lift = 0.0 if hang else float(self.metadata.get("release_lift", DEFAULT_LIFT))
+            lift = (
+                hang_lift(self.metadata)
+                if hang
+                else float(self.metadata.get("release_lift", DEFAULT_LIFT))
+            )
         if lift:
             T_world_child = T_world_child.copy()
             T_world_child[:3, 3] += lift * np.asarray(parent_fit.T_world_object)[:3, 2]
@@ -257,6 +261,7 @@ class PlaceDemo:
         if meta.get("release", "drop") not in RELEASES:
             raise WarpError(f"unknown release {meta['release']!r} ({' or '.join(RELEASES)})")
         rod_config(meta)  # refuses a bad "rod" entry on load, not at the first transfer
+        hang_lift(meta)
         return cls(
             name=m["name"],
             child_category=m["child_category"],
@@ -273,6 +278,17 @@ class PlaceDemo:
             if "support_indices" in a
             else None,
         )
+
+
+def hang_lift(metadata: dict) -> float:
+    """How far (m, along the parent's up axis) a hung child is let go above its rest pose:
+    the demo's `metadata["hang_lift"]`, 0 when it has none. WarpError unless a finite
+    number in [0, 0.05]."""
+    value = metadata.get("hang_lift", 0.0)
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if not ok or not np.isfinite(value) or not 0.0 <= value <= 0.05:
+        raise WarpError(f"demo metadata 'hang_lift': bad value {value!r} (metres, 0 to 0.05)")
+    return float(value)
 
 
 def rod_config(metadata: dict) -> RodConfig:
