@@ -167,8 +167,9 @@ class PlaceDemo:
         A demo whose `metadata["release"]` is "hang" (a mug hung on a branch) is instead
         released at rest and in the middle of the handle's opening
         (`warp.interaction.hang.hang_release`, about the axis of the warped parent
-        points), not lifted unless `lift` says so; `parent_cloud`, the parent's observed
-        points (world, (N, 3)), lets that release measure the branch on them.
+        points), lifted by `lift` or else the demo's `metadata["hang_lift"]` (none: 0);
+        `parent_cloud`, the parent's observed points (world, (N, 3)), lets that release
+        measure the branch on them.
         """
         if child_fit.points.shape[0] != self.n_child_points:
             raise WarpError(
