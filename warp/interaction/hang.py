@@ -163,9 +163,9 @@ def rod_points(
     """The observed points (world, (N, 3)) that the rest of the fitted parent does not
     explain: those farther than `config.explained` from every fitted parent point that
     lies over `config.near_support` from the `support` points (`explained` 0: all of
-    them). Measuring the rod on these keeps a post next to it out of the cylinder fit. Rack views, seed 3: rods
-    measured within 2 mm and 3 degrees of the true peg 66 -> 78 of 100, the one measured
-    20 mm off gone."""
+    them, less depth holes). Measuring the rod on these keeps a post next to it out of
+    the cylinder fit. Rack views, seed 3: rods measured within 2 mm and 3 degrees of the
+    true peg 66 -> 78 of 100, the one measured 20 mm off gone."""
     from scipy.spatial import cKDTree
 
     p = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
@@ -254,9 +254,7 @@ def hang_release(
     centre, axis = found
     rod = None
     if observed is not None:
-        seen = observed
-        if rod_config.explained > 0:
-            seen = rod_points(observed, parent_fit.points, support, rod_config)
+        seen = rod_points(observed, parent_fit.points, support, rod_config)
         rod = measure_rod(seen, centre, axis, rod_config)
     M = np.eye(4)
     if rod is not None:

@@ -90,8 +90,9 @@ class PlaceDemo:
         """
         child_w = np.asarray(child_fit.points, dtype=np.float64)
         parent_w = np.asarray(parent_fit.points, dtype=np.float64)
+        sup = None
         if support_indices is not None:
-            sup = np.asarray(support_indices)
+            sup = np.asarray(support_indices, dtype=np.int64)
             if sup.ndim != 1 or len(sup) < 3 or sup.min() < 0 or sup.max() >= len(parent_w):
                 raise WarpError(
                     f"placement demo: support_indices must be >= 3 indices into the parent's "
@@ -129,9 +130,7 @@ class PlaceDemo:
             T_parent_child=T_parent_child,
             self_error=0.0,
             metadata={"delta": config.delta, "k": k, **(metadata or {})},
-            support_indices=None
-            if support_indices is None
-            else np.asarray(support_indices, dtype=np.int64),
+            support_indices=sup,
         )
         probe = initial_child_fit if initial_child_fit is not None else child_fit
         predicted = demo.transfer(probe, parent_fit, resolve=False, lift=0.0).T_world_child
@@ -281,13 +280,17 @@ class PlaceDemo:
         )
 
 
+def _finite_number(value: Any) -> bool:
+    """A JSON number that is not a bool, NaN or infinite."""
+    return isinstance(value, int | float) and not isinstance(value, bool) and np.isfinite(value)
+
+
 def hang_lift(metadata: dict) -> float:
     """How far (m, along the parent's up axis) a hung child is let go above its rest pose:
     the demo's `metadata["hang_lift"]`, 0 when it has none. WarpError unless a finite
     number in [0, 0.05]."""
     value = metadata.get("hang_lift", 0.0)
-    ok = isinstance(value, int | float) and not isinstance(value, bool)
-    if not ok or not np.isfinite(value) or not 0.0 <= value <= 0.05:
+    if not _finite_number(value) or not 0.0 <= value <= 0.05:
         raise WarpError(f"demo metadata 'hang_lift': bad value {value!r} (metres, 0 to 0.05)")
     return float(value)
 
@@ -305,12 +308,13 @@ def rod_config(metadata: dict) -> RodConfig:
     if unknown:
         raise WarpError(f"demo metadata 'rod': unknown field(s) {', '.join(unknown)}")
     for key, value in given.items():
-        ok = isinstance(value, int | float) and not isinstance(value, bool) and value > 0
         if key == "radius_bounds":
             ok = isinstance(value, list | tuple) and len(value) == 2
-            ok = ok and all(isinstance(v, int | float) and v > 0 for v in value)
+            ok = ok and all(_finite_number(v) and v > 0 for v in value)
             ok = ok and value[0] < value[1]
-        if not ok or (isinstance(value, float) and not np.isfinite(value)):
+        else:
+            ok = _finite_number(value) and value > 0
+        if not ok:
             raise WarpError(f"demo metadata 'rod': bad {key} {value!r}")
     values = {k: tuple(v) if k == "radius_bounds" else v for k, v in given.items()}
     return dataclasses.replace(RodConfig(), **values)

@@ -125,6 +125,26 @@ def min_curvature_radius(path: np.ndarray) -> float:
     return float(r.min()) if len(r) else float("inf")
 
 
+def capsule(a: np.ndarray, b: np.ndarray, radius: float, sections: int) -> trimesh.Trimesh:
+    """A capsule of the given radius with its cap centres at a and b.
+
+    Revolved from an evenly resampled profile (rather than trimesh's capsule, whose body
+    is one long band of slivers) so that the vertices are spread along the branch.
+    """
+    axis = b - a
+    length = float(np.linalg.norm(axis))
+    t = np.linspace(-np.pi / 2, np.pi / 2, 9)
+    low = np.column_stack([radius * np.cos(t[:5]), radius * np.sin(t[:5])])
+    high = np.column_stack([radius * np.cos(t[4:]), length + radius * np.sin(t[4:])])
+    profile = np.vstack([low, high])
+    profile[[0, -1], 0] = 0.0
+    cap = revolve_profile(profile, sections, max_step=0.008)
+    T = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis / length)
+    T[:3, 3] = a
+    cap.apply_transform(T)
+    return cap
+
+
 def union(meshes: list[trimesh.Trimesh]) -> trimesh.Trimesh:
     """Boolean union (manifold3d): one watertight solid without inner faces."""
     if len(meshes) == 1:

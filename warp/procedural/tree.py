@@ -142,26 +142,6 @@ class TreeParams:
         return np.asarray(segs)
 
 
-def _capsule(a: np.ndarray, b: np.ndarray, radius: float, sections: int) -> trimesh.Trimesh:
-    """A capsule of the given radius with its cap centres at a and b.
-
-    Revolved from an evenly resampled profile (rather than trimesh's capsule, whose body
-    is one long band of slivers) so that the vertices are spread along the branch.
-    """
-    axis = b - a
-    length = float(np.linalg.norm(axis))
-    t = np.linspace(-np.pi / 2, np.pi / 2, 9)
-    low = np.column_stack([radius * np.cos(t[:5]), radius * np.sin(t[:5])])
-    high = np.column_stack([radius * np.cos(t[4:]), length + radius * np.sin(t[4:])])
-    profile = np.vstack([low, high])
-    profile[[0, -1], 0] = 0.0
-    cap = geo.revolve_profile(profile, sections, max_step=0.008)
-    T = trimesh.geometry.align_vectors([0.0, 0.0, 1.0], axis / length)
-    T[:3, 3] = a
-    cap.apply_transform(T)
-    return cap
-
-
 def build_tree(p: TreeParams) -> trimesh.Trimesh:
     """Watertight mug tree: revolved base + post and capsule branches (manifold3d union)."""
     r, h = p.post_radius, p.height
@@ -176,5 +156,5 @@ def build_tree(p: TreeParams) -> trimesh.Trimesh:
         post = geo.revolve_profile(stand, p.sections, max_step=0.008)
     parts = [post]
     for a, b in p.branch_segments():
-        parts.append(_capsule(a, b, p.branch_radius, max(12, p.sections // 2)))
+        parts.append(geo.capsule(a, b, p.branch_radius, max(12, p.sections // 2)))
     return geo.finish(geo.union(parts))
