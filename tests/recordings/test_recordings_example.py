@@ -41,5 +41,11 @@ def test_example_generated_into_cache_matches_checked_in(tmp_path, monkeypatch):
     a, b = list(open_recording(path)), list(open_recording(EXAMPLE_FILE))
     assert len(a) == len(b) == 3
     for fa, fb in zip(a, b, strict=True):
-        np.testing.assert_array_equal(fa.depth, fb.depth)
-        np.testing.assert_array_equal(fa.ground_truth.instance_mask, fb.ground_truth.instance_mask)
+        # The same scene, up to the depth's 1 mm quantisation: ray casts that differ in the
+        # last float bits between machines and library builds round a handful of pixels
+        # (5 of 307 200 seen) the other way. A changed shape or pose moves thousands.
+        diff = np.abs(fa.depth.astype(np.float64) - fb.depth.astype(np.float64))
+        assert diff.max() <= 0.0011
+        assert (diff > 0).mean() < 1e-4
+        masks = fa.ground_truth.instance_mask != fb.ground_truth.instance_mask
+        assert masks.mean() < 1e-4
