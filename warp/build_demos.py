@@ -357,7 +357,10 @@ PLACEMENTS = (
     # none wrong (the rest not measured, so the fitted peg is kept). The seen points that
     # the fitted post explains are left out too (`RodConfig.explained`): on the physics
     # benchmark's 100 upright rack views, rods within 2 mm and 3 degrees of the true peg
-    # 66 -> 78, and the one measured 20 mm off (on the post) gone.
+    # 66 -> 78, and the one measured 20 mm off (on the post) gone. Where that window finds
+    # no rod, the rod is looked for on the seen points the whole fitted rack leaves
+    # unexplained (`RodConfig.unexplained`): of 15 upright one-view penetrations with no
+    # rod measured (fits 12-46 mm off the peg), 6 then got the peg within 4 mm and 8 deg.
     PlaceSpec(
         "mug_on_rack",
         "mug",
@@ -365,7 +368,7 @@ PLACEMENTS = (
         mug_on_rack,
         0.005,
         release="hang",
-        rod={"half_length": 0.015, "reach": 0.02, "explained": 0.005},
+        rod={"half_length": 0.015, "reach": 0.02, "explained": 0.005, "unexplained": 0.005},
         # Let go 4 mm above the rest pose: at rest on the peg, the mug's V-HACD hulls start
         # in contact and the simulator's push-apart kicks the 10 g mug of R-NDF's physics
         # off the peg (a 1 mm jitter of the same release changed the outcome). Four views,

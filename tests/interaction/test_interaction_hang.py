@@ -337,3 +337,57 @@ def test_hang_lift_lets_the_child_go_above_its_rest_pose(models) -> None:
     np.testing.assert_allclose(
         up[:3, 3] - rest[:3, 3], 0.004 * tree.T_world_object[:3, 2], atol=1e-12
     )
+
+
+def test_a_misplaced_peg_is_measured_on_the_points_the_fit_leaves_unexplained() -> None:
+    """A rack seen from one side whose fit put the peg 25 mm and 15 degrees off (what one
+    view along the peg does to a rack fit). The window around the fitted peg holds none
+    of the real one, but the seen peg is what the fit leaves unexplained: measured there,
+    the rod is within 2 mm and 3 degrees of the true peg. A fit that explains every seen
+    point, or `unexplained` 0, measures nothing."""
+    from warp.interaction.hang import RodConfig, measure_rod, measure_unexplained_rod
+
+    rng = np.random.default_rng(7)
+    cfg = RodConfig(half_length=0.015, reach=0.02, explained=0.005, unexplained=0.005)
+    peg_axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+    cross = np.array([0.0, 0.0, 0.1])
+    camera = np.array([0.3, -1.0, 0.4])
+    found = 0
+    for trial in range(8):
+        turn = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+        a = turn @ peg_axis
+        post_pts, post_n = _cylinder(
+            rng, np.array([0.0, 0.0, 0.1]), np.array([0, 0, 1.0]), 0.014, 0.1, 6000
+        )
+        peg_pts, peg_n = _cylinder(rng, cross + 0.05 * a, a, 0.006, 0.05, 3000)
+        cam = turn @ camera
+        peg_seen = peg_pts[peg_n @ cam > 0]
+        peg_seen = peg_seen[np.linalg.norm(peg_seen[:, :2], axis=1) > 0.014]
+        seen = np.vstack([post_pts[post_n @ cam > 0], peg_seen])
+        seen += rng.normal(scale=0.001, size=seen.shape)
+        # the fit: the post where it is, the peg turned 15 degrees about the post and
+        # shifted 25 mm sideways
+        side = np.cross(a, [0.0, 0.0, 1.0])
+        side /= np.linalg.norm(side)
+        wrong = Rotation.from_rotvec(np.radians(15.0) * np.array([0, 0, 1.0])).as_matrix()
+        fitted_peg = (peg_pts - cross) @ wrong.T + cross + 0.025 * side
+        fitted = np.vstack([post_pts, fitted_peg])
+        fitted_axis = wrong @ a
+        centre = cross + 0.025 * side + 0.037 * fitted_axis
+        # the usual window finds no rod, or not this one
+        near = measure_rod(seen, centre, fitted_axis, cfg)
+        if near is not None:
+            q = near.centre - cross
+            assert np.linalg.norm(q - (q @ a) * a) > 0.005
+        rod = measure_unexplained_rod(seen, fitted, centre, fitted_axis, cfg)
+        if rod is not None:
+            found += 1
+            q = rod.centre - cross
+            assert np.linalg.norm(q - (q @ a) * a) < 0.002, trial
+            assert np.degrees(np.arccos(min(1.0, abs(rod.axis @ a)))) < 3.0, trial
+            assert rod.axis @ fitted_axis > 0  # pointing the fitted way
+        true_fit = np.vstack([post_pts, peg_pts])
+        assert measure_unexplained_rod(seen, true_fit, centre, fitted_axis, cfg) is None
+        off = measure_unexplained_rod(seen, fitted, centre, fitted_axis, RodConfig())
+        assert off is None  # off by default
+    assert found >= 6

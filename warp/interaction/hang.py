@@ -15,11 +15,13 @@ Given the parent's observed points, the rod is first measured on them (`measure_
 robust cylinder fitted to the seen points around the fitted support) and the child and
 the fitted parent move onto it: single-view fits placed the branch 7.3 mm (mean) off the
 real one, where the seen points put it within 2 mm on 92 of 97 benchmark views of trees.
+Where a demo asks for it (`RodConfig.unexplained`, mug on rack), a rod not found there is
+looked for on the seen points the fitted parent does not explain (`measure_unexplained_rod`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import trimesh
@@ -84,6 +86,12 @@ class RodConfig:
     # it moved mug-on-tree arbitrary 60 -> 53 under R-NDF's physics (upright 71 -> 72).
     explained: float = 0.0
     near_support: float = 0.01
+    # With `unexplained` > 0, a rod the fitted axis does not find is looked for on the
+    # seen points farther than `unexplained` from every fitted parent point, within
+    # `search` of the fitted centre (`measure_unexplained_rod`): a one-view fit that
+    # misplaces a rack's peg leaves the seen peg unexplained.
+    unexplained: float = 0.0
+    search: float = 0.06
 
 
 def measure_rod(
@@ -182,6 +190,73 @@ def rod_points(
     return p[cKDTree(rest).query(p)[0] > config.explained]
 
 
+def measure_unexplained_rod(
+    observed: np.ndarray,
+    parent_points: np.ndarray,
+    centre: np.ndarray,
+    axis: np.ndarray,
+    config: RodConfig = RodConfig(),
+    seed: int = 0,
+) -> Rod | None:
+    """The rod shown by the seen points that the fitted parent leaves unexplained (farther
+    than `config.unexplained` from all its points, within `config.search` of the fitted
+    `centre`), or None (`config.unexplained` 0, under `min_points` such points, no
+    cylinder `measure_rod` believes, or one turned more than `max_turn` from the fitted
+    `axis` or passing farther than `search` from `centre`). For when the window around
+    the fitted axis finds nothing: a single-view rack fit that put the peg 1-5 cm off
+    leaves most of the seen peg unexplained, one that found it leaves a few points
+    (benchmark rack views, seed 3: 130-870 unexplained points, mostly on the true peg,
+    against 2-17). `seed` drives the line search (RANSAC) that starts the cylinder fit."""
+    from scipy.spatial import cKDTree
+
+    if config.unexplained <= 0:
+        return None
+    c0 = np.asarray(centre, dtype=np.float64)
+    a0 = np.asarray(axis, dtype=np.float64)
+    a0 = a0 / np.linalg.norm(a0)
+    p = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
+    p = p[np.isfinite(p).all(axis=1)]
+    p = p[np.linalg.norm(p - c0, axis=1) < config.search]
+    parent = np.asarray(parent_points, dtype=np.float64).reshape(-1, 3)
+    if len(p) < config.min_points or not len(parent):
+        return None
+    p = p[cKDTree(parent).query(p)[0] > config.unexplained]
+    if len(p) < config.min_points:
+        return None
+    # the unexplained points hold more than the rod (a misfitted post's or foot's
+    # surface): the line through two of them, turned at most `max_turn` from the fitted
+    # axis, near which most of them lie (RANSAC), starts the cylinder fit
+    rng = np.random.default_rng(seed)
+    i, j = rng.integers(len(p), size=(2, 256))
+    d = p[j] - p[i]
+    n = np.linalg.norm(d, axis=1)
+    ok = n > 0.02
+    if not ok.any():
+        return None
+    a = d[ok] / n[ok, None]
+    a *= np.sign(a @ a0)[:, None]
+    start = p[i[ok]]
+    ok = np.arccos(np.clip(a @ a0, -1.0, 1.0)) <= config.max_turn
+    if not ok.any():
+        return None
+    a, start = a[ok], start[ok]
+    q = p[None] - start[:, None]  # (L, N, 3)
+    along = np.einsum("lnk,lk->ln", q, a)
+    across = np.linalg.norm(q - along[..., None] * a[:, None], axis=2)
+    best = int(np.argmax((across < config.reach).sum(1)))
+    c, a = start[best], a[best]
+    rod = measure_rod(p, c, a, replace(config, half_length=config.search))
+    if rod is None:
+        return None
+    d = c0 - rod.centre
+    if (
+        np.arccos(np.clip(abs(rod.axis @ a0), -1.0, 1.0)) > config.max_turn
+        or np.linalg.norm(d - (d @ rod.axis) * rod.axis) > config.search
+    ):
+        return None
+    return Rod(rod.centre, rod.axis * np.sign(rod.axis @ a0), rod.radius, rod.points)
+
+
 def rod_correction(centre: np.ndarray, axis: np.ndarray, rod: Rod) -> np.ndarray:
     """(4, 4) rigid motion taking the fitted axis (`centre`, `axis`) onto the measured rod:
     a turn about `centre`, then a shift across the axis."""
@@ -256,6 +331,8 @@ def hang_release(
     if observed is not None:
         seen = rod_points(observed, parent_fit.points, support, rod_config)
         rod = measure_rod(seen, centre, axis, rod_config)
+        if rod is None:
+            rod = measure_unexplained_rod(observed, parent_fit.points, centre, axis, rod_config)
     M = np.eye(4)
     if rod is not None:
         M = rod_correction(centre, axis, rod)
