@@ -348,7 +348,12 @@ class PlaceSpec:
 # A hung mug is let go at rest in the middle of its handle's opening instead (release
 # "hang": 53/41 -> 61/42 %, 100 trials); its 5 mm applies only to `transfer(resolve=False)`.
 PLACEMENTS = (
-    PlaceSpec("mug_on_tree", "mug", "tree", mug_on_tree, 0.005, release="hang"),
+    # A branch the window around the fitted one does not find is looked for on the seen
+    # points the fitted tree leaves unexplained (`RodConfig.unexplained`): one view, seed
+    # 3, it changed 2 of 200 trials, both to hung (a penetration and a fall); four views none.
+    PlaceSpec(
+        "mug_on_tree", "mug", "tree", mug_on_tree, 0.005, release="hang", rod={"unexplained": 0.005}
+    ),
     PlaceSpec("bowl_on_mug", "bowl", "mug", bowl_on_mug, 0.015),
     PlaceSpec("bottle_in_box", "bottle", "box", bottle_in_box, 0.015),
     # A rack's post stands within a few cm of the hang: measured on the default 3 cm either

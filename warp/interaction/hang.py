@@ -318,8 +318,9 @@ def hang_release(
     within `radius` of the support. Collisions are tested both ways on the fits (child
     points inside the fitted parent, parent points inside the fitted child) by
     ray-parity occupancy, ~80x cheaper than signed distance. With the parent's
-    `observed` points (world), the rod measured on them (`measure_rod`) replaces the
-    fitted one: the child and the fitted parent move onto it first, and the measured
+    `observed` points (world), the rod measured on them (`measure_rod`, or where that
+    finds none and `rod_config.unexplained` is set, `measure_unexplained_rod`) replaces
+    the fitted one: the child and the fitted parent move onto it first, and the measured
     cylinder is an obstacle too. Returns the pose unchanged when the support is not
     rod-like, and turned but unmoved when no offset is free."""
     T = np.asarray(T_world_child, dtype=np.float64)
