@@ -257,6 +257,24 @@ def _cylinder(rng, centre, axis, radius, half, n):
     return centre + t[:, None] * axis + radius * normal, normal
 
 
+_PEG_AXIS = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
+_CROSS = np.array([0.0, 0.0, 0.1])  # the peg's axis meets the post's here
+_CAMERA = np.array([0.3, -1.0, 0.4])
+
+
+def _post_and_peg(rng):
+    """A rack turned to a random yaw: a 14 mm post and a 6 mm peg rising through it at 45
+    degrees. Returns the turn, the peg's axis, both sides' points and normals, and the
+    camera direction they are seen from."""
+    turn = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
+    a = turn @ _PEG_AXIS
+    post_pts, post_n = _cylinder(
+        rng, np.array([0.0, 0.0, 0.1]), np.array([0, 0, 1.0]), 0.014, 0.1, 6000
+    )
+    peg_pts, peg_n = _cylinder(rng, _CROSS + 0.05 * a, a, 0.006, 0.05, 3000)
+    return turn, a, (post_pts, post_n), (peg_pts, peg_n), turn @ _CAMERA
+
+
 def test_rod_points_leave_the_post_out_of_the_peg_measurement() -> None:
     """A rack seen from one side: a 14 mm post and a 6 mm peg rising through it at 45
     degrees, the mug hung where the peg's measuring window reaches the post. The fitted
@@ -268,18 +286,10 @@ def test_rod_points_leave_the_post_out_of_the_peg_measurement() -> None:
 
     rng = np.random.default_rng(5)
     cfg = RodConfig(half_length=0.015, reach=0.02, explained=0.005)  # the rack demo's
-    peg_axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
-    cross = np.array([0.0, 0.0, 0.1])  # the peg's axis meets the post's here
-    camera = np.array([0.3, -1.0, 0.4])
+    cross = _CROSS
     found = 0
     for trial in range(8):
-        turn = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
-        a = turn @ peg_axis
-        post_pts, post_n = _cylinder(
-            rng, np.array([0.0, 0.0, 0.1]), np.array([0, 0, 1.0]), 0.014, 0.1, 6000
-        )
-        peg_pts, peg_n = _cylinder(rng, cross + 0.05 * a, a, 0.006, 0.05, 3000)
-        cam = turn @ camera
+        turn, a, (post_pts, post_n), (peg_pts, peg_n), cam = _post_and_peg(rng)
         post_seen = post_pts[post_n @ cam > 0]
         post_seen = post_seen[np.linalg.norm(post_seen - cross - 0.014 * a, axis=1) > 0.008]
         peg_seen = peg_pts[peg_n @ cam > 0]
@@ -349,18 +359,10 @@ def test_a_misplaced_peg_is_measured_on_the_points_the_fit_leaves_unexplained() 
 
     rng = np.random.default_rng(7)
     cfg = RodConfig(half_length=0.015, reach=0.02, explained=0.005, unexplained=0.005)
-    peg_axis = np.array([1.0, 0.0, 1.0]) / np.sqrt(2.0)
-    cross = np.array([0.0, 0.0, 0.1])
-    camera = np.array([0.3, -1.0, 0.4])
+    cross = _CROSS
     found = 0
     for trial in range(8):
-        turn = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
-        a = turn @ peg_axis
-        post_pts, post_n = _cylinder(
-            rng, np.array([0.0, 0.0, 0.1]), np.array([0, 0, 1.0]), 0.014, 0.1, 6000
-        )
-        peg_pts, peg_n = _cylinder(rng, cross + 0.05 * a, a, 0.006, 0.05, 3000)
-        cam = turn @ camera
+        _, a, (post_pts, post_n), (peg_pts, peg_n), cam = _post_and_peg(rng)
         peg_seen = peg_pts[peg_n @ cam > 0]
         peg_seen = peg_seen[np.linalg.norm(peg_seen[:, :2], axis=1) > 0.014]
         seen = np.vstack([post_pts[post_n @ cam > 0], peg_seen])

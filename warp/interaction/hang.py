@@ -15,7 +15,7 @@ Given the parent's observed points, the rod is first measured on them (`measure_
 robust cylinder fitted to the seen points around the fitted support) and the child and
 the fitted parent move onto it: single-view fits placed the branch 7.3 mm (mean) off the
 real one, where the seen points put it within 2 mm on 92 of 97 benchmark views of trees.
-Where a demo asks for it (`RodConfig.unexplained`, mug on rack), a rod not found there is
+Where a demo asks for it (`RodConfig.unexplained`: both shipped hangs), a rod not found there is
 looked for on the seen points the fitted parent does not explain (`measure_unexplained_rod`).
 """
 
@@ -94,6 +94,17 @@ class RodConfig:
     search: float = 0.06
 
 
+def _along_across(
+    points: np.ndarray, centre: np.ndarray, axis: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Each point's signed distance along the line (`centre`, unit `axis`) and its distance
+    from it. Broadcasts: points (..., N, 3) against lines (..., 3) scores many lines."""
+    d = points - np.asarray(centre)[..., None, :]
+    a = np.asarray(axis)[..., None, :]
+    along = np.einsum("...nk,...nk->...n", d, np.broadcast_to(a, d.shape))
+    return along, np.linalg.norm(d - along[..., None] * a, axis=-1)
+
+
 def measure_rod(
     observed: np.ndarray, centre: np.ndarray, axis: np.ndarray, config: RodConfig = RodConfig()
 ) -> Rod | None:
@@ -106,9 +117,7 @@ def measure_rod(
     a0 = a0 / np.linalg.norm(a0)
     p = np.asarray(observed, dtype=np.float64).reshape(-1, 3)
     p = p[np.isfinite(p).all(axis=1)]  # depth holes that reached the cloud as NaN
-    d = p - c0
-    along = d @ a0
-    across = np.linalg.norm(d - np.outer(along, a0), axis=1)
+    along, across = _along_across(p, c0, a0)
     p = p[(np.abs(along) < config.half_length) & (across < config.reach)]
     if len(p) < config.min_points:
         return None
@@ -240,21 +249,20 @@ def measure_unexplained_rod(
     if not ok.any():
         return None
     a, start = a[ok], start[ok]
-    q = p[None] - start[:, None]  # (L, N, 3)
-    along = np.einsum("lnk,lk->ln", q, a)
-    across = np.linalg.norm(q - along[..., None] * a[:, None], axis=2)
+    _, across = _along_across(p, start, a)  # (L, N)
     best = int(np.argmax((across < config.reach).sum(1)))
     c, a = start[best], a[best]
     rod = measure_rod(p, c, a, replace(config, half_length=config.search))
     if rod is None:
         return None
-    d = c0 - rod.centre
+    # measure_rod keeps the axis within max_turn of the line's, which points the fitted
+    # way: the rod points the fitted way too
     if (
-        np.arccos(np.clip(abs(rod.axis @ a0), -1.0, 1.0)) > config.max_turn
-        or np.linalg.norm(d - (d @ rod.axis) * rod.axis) > config.search
+        np.arccos(np.clip(rod.axis @ a0, -1.0, 1.0)) > config.max_turn
+        or _along_across(c0[None], rod.centre, rod.axis)[1][0] > config.search
     ):
         return None
-    return Rod(rod.centre, rod.axis * np.sign(rod.axis @ a0), rod.radius, rod.points)
+    return rod
 
 
 def rod_correction(centre: np.ndarray, axis: np.ndarray, rod: Rod) -> np.ndarray:
@@ -366,10 +374,8 @@ def hang_release(
         scene = raycasting_scene(parent_mesh.vertices, parent_mesh.faces)
         hit |= occupied(scene, q).reshape(len(offsets), -1).any(1)
         if rod is not None:  # the measured rod, where it was seen
-            d = q - rod.centre
-            along = d @ rod.axis
-            near = np.linalg.norm(d - np.outer(along, rod.axis), axis=1) < rod.radius
-            inside = near & (
+            along, across = _along_across(q, rod.centre, rod.axis)
+            inside = (across < rod.radius) & (
                 np.abs(along - (centre - rod.centre) @ rod.axis) < rod_config.half_length
             )
             hit |= inside.reshape(len(offsets), -1).any(1)

@@ -63,10 +63,8 @@ def _rounded_rect(length: float, width: float, radius: float) -> manifold3d.Cros
     if radius <= 1e-4:
         return manifold3d.CrossSection.square((length, width), center=True)
     core = manifold3d.CrossSection.square((length - 2 * radius, width - 2 * radius), center=True)
-    try:  # manifold3d 4 names the segments per turn `quality`
-        return core.offset(radius, manifold3d.JoinType.Round, quality=32)
-    except TypeError:  # manifold3d 2.5-3.x: `circular_segments`
-        return core.offset(radius, manifold3d.JoinType.Round, circular_segments=32)
+    # manifold3d < 4 (pinned): 4.0 calls this keyword `quality`
+    return core.offset(radius, manifold3d.JoinType.Round, circular_segments=32)
 
 
 def _to_trimesh(solid: manifold3d.Manifold) -> trimesh.Trimesh:
