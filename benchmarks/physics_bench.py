@@ -165,6 +165,40 @@ def rack_for(rack: trimesh.Trimesh, child_raw: trimesh.Trimesh, child: trimesh.T
     return canonical(m)
 
 
+# A mug's handle counts as seen when at least this many points of the child's view lie
+# within HANDLE_NEAR of its true surface. One view, seed 3: seen handles showed 48-1370
+# points on the rack views, 43 or more on the tree views; unseen ones at most 26 and 37.
+HANDLE_SEEN_MIN = 40
+HANDLE_NEAR = 0.003  # m
+
+
+def handle_surface(mesh: trimesh.Trimesh, n: int = 20000, seed: int = 0) -> np.ndarray:
+    """Surface samples (mesh frame, (M, 3)) of an upright mug's handle: those farther from
+    the axis through its foot's centre than 1.25x the body's median radius above 30 % of
+    its height. On the five ShapeNet mugs: 3-8 % of the surface, within 11 degrees of
+    one direction about the axis."""
+    v = np.asarray(mesh.vertices)
+    foot = v[v[:, 2] < v[:, 2].min() + 0.03 * np.ptp(v[:, 2])]
+    axis = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+    pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
+    r = np.linalg.norm(pts[:, :2] - axis, axis=1)
+    body = r[pts[:, 2] > v[:, 2].min() + 0.3 * np.ptp(v[:, 2])]
+    return pts[r > 1.25 * np.median(body)]
+
+
+def handle_seen_points(mesh: trimesh.Trimesh, T_world_object: np.ndarray, cloud) -> int:
+    """How many observed points (world) lie within HANDLE_NEAR of the mug's true handle."""
+    from scipy.spatial import cKDTree
+
+    h = handle_surface(mesh)
+    T = np.asarray(T_world_object, dtype=np.float64)
+    c = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
+    c = c[np.isfinite(c).all(axis=1)]
+    if not len(h) or not len(c):
+        return 0
+    return int((cKDTree(h @ T[:3, :3].T + T[:3, 3]).query(c)[0] < HANDLE_NEAR).sum())
+
+
 def random_yaw_pose(rng, xy_centre, spread=0.05) -> np.ndarray:
     T = np.eye(4)
     T[:3, :3] = Rotation.from_euler("z", rng.uniform(-np.pi, np.pi)).as_matrix()
@@ -375,7 +409,9 @@ def placement_trial(task, condition, k, ctx) -> dict:
     }
     try:
         seen_c = ctx.perceive(child, T_child, rng, k)
-        seen_p = ctx.perceive(parent, T_parent, rng, k)
+        seen_p = ctx.perceive(parent, T_parent, rng, k, views=ctx.parent_views)
+        if task.child == "mug":  # what a hang can know of the handle it hangs by
+            rec["handle_seen_points"] = handle_seen_points(child, T_child, seen_c.cloud)
         model_c = ctx.trial_model(task.child, task.child, fc)
         model_p = ctx.trial_model(task.parent, task.parent_folder, fp)
         fit_c = fit(model_c, seen_c, condition == "upright", ctx.seed + k, ctx.fit_retries)
@@ -467,6 +503,7 @@ class Context:
             self.transfer_options["lift"] = args.lift
         self.noise = not args.no_noise
         self.views = args.views
+        self.parent_views = args.parent_views or args.views
         self.models_dir = args.models
         self.fit_retries = args.fit_retries
         self.demos_dir = args.demos
@@ -488,15 +525,16 @@ class Context:
         self._held: dict = {}  # (category, test file) -> model
         self._held_demos: dict = {}  # (demo name, fingerprints) -> demo
 
-    def perceive(self, mesh, T_world_object, rng, k: int) -> Seen:
+    def perceive(self, mesh, T_world_object, rng, k: int, views: str | None = None) -> Seen:
         """What the method sees of one object: one rendered view (`single`), the four fused
         views of R-NDF's evaluation cameras (`rndf`), or its whole surface (`all`, no
-        camera: nothing is hidden). The single view is drawn every time, so all settings
-        test the same objects in the same poses."""
-        if self.views == "rndf":
+        camera: nothing is hidden); `views` None: the run's `--views`. The single view is
+        drawn every time, so all settings test the same objects in the same poses."""
+        views = views or self.views
+        if views == "rndf":
             return observe(mesh, T_world_object, rng, self.noise, cameras=rndf_cameras())
         seen = observe(mesh, T_world_object, rng, self.noise)
-        if self.views == "all":
+        if views == "all":
             return Seen(surface_cloud(mesh, T_world_object, seed=self.seed + k), None)
         return seen
 
@@ -619,6 +657,9 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
                 entry[f"{cond}_failures"] = dict(
                     Counter(r[f"{key}reason"].split(":")[0] for r in rs if not r[f"{key}success"])
                 )
+                by_handle = handle_split(rs, key)
+                if by_handle:
+                    entry[f"{cond}_by_handle"] = by_handle
             entry["paper"] = {
                 "upright": PAPER[task.name][0] / 100,
                 "arbitrary": PAPER[task.name][1] / 100,
@@ -655,6 +696,7 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
             "lift": args.lift,
             "noise": not args.no_noise,
             "views": args.views,
+            "parent_views": args.parent_views or args.views,
             "conditions": list(args.conditions),
             "judge": args.judge,
             "fit_retries": args.fit_retries,
@@ -665,6 +707,19 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
         "machine": f"{platform.machine()}, {platform.processor() or 'cpu'}, python {platform.python_version()}",
         "records": records,
     }
+
+
+def handle_split(records: list[dict], key: str = "") -> dict:
+    """Success of mug-child trials split by whether the view saw the handle: {"seen" |
+    "unseen": {"trials": n, "rate": rate}} ({} when no record counts handle points)."""
+    rs = [r for r in records if "handle_seen_points" in r]
+    out = {}
+    for name, seen in (("seen", True), ("unseen", False)):
+        sel = [r for r in rs if (r["handle_seen_points"] >= HANDLE_SEEN_MIN) == seen]
+        if rs:
+            rate = sum(r[f"{key}success"] for r in sel) / len(sel) if sel else None
+            out[name] = {"trials": len(sel), "rate": rate}
+    return out
 
 
 def pct(v) -> str:
@@ -685,6 +740,23 @@ def table(summary: dict) -> str:
             r = rndf[name]
             row += f"         {pct(r.get('upright'))} / {pct(r.get('arbitrary'))}"
         lines.append(row + f"          {up:3d} / {arb:3d}      {e['trials']:4d}")
+    split = [
+        (name, cond, judge_name, e[f"{cond}_by_handle"])
+        for judge_name, section in ((first, summary["placement"]), ("R-NDF", rndf or {}))
+        for name, e in section.items()
+        for cond in CONDITIONS
+        if f"{cond}_by_handle" in e
+    ]
+    if split:
+        lines.append(
+            f"Mug children by handle in view (>= {HANDLE_SEEN_MIN} points): success % (trials)"
+        )
+        for name, cond, judge_name, h in split:
+            seen, unseen = h["seen"], h["unseen"]
+            lines.append(
+                f"  {name:<20} {cond:<9} {judge_name:>5}   seen {pct(seen['rate'])} "
+                f"({seen['trials']:3d})   unseen {pct(unseen['rate'])} ({unseen['trials']:3d})"
+            )
     lines.append("Grasp success %                  ours              target            trials")
     for cat, e in summary["grasp"].items():
         lines.append(
@@ -763,6 +835,13 @@ def parse(argv=None):
         "numbers the paper reports), or points all over its true surface, to measure what "
         "perception costs (the same objects and poses)",
     )
+    ap.add_argument(
+        "--parent-views",
+        choices=("single", "rndf", "all"),
+        default=None,
+        help="what the method sees of each placement's parent, where it should differ "
+        "from --views (which then applies to the child): which object's view costs what",
+    )
     ap.add_argument("--quiet", action="store_true")
     ap.add_argument(
         "--combine",
@@ -812,6 +891,7 @@ def combine(paths: list[Path]) -> dict:
         "judge",
         "noise",
         "views",
+        "parent_views",
         "placement",
         "models",
         "demos",
@@ -819,10 +899,15 @@ def combine(paths: list[Path]) -> dict:
         "holdout",
     )
     defaults = {"holdout": [], "views": "single"}  # runs from before these options existed
+
+    def setting(run: dict, key: str):
+        if key == "parent_views":  # runs from before it existed saw parents like children
+            return run["config"].get(key) or setting(run, "views")
+        return run["config"].get(key, defaults.get(key))
+
     for p, r in zip(paths[1:], runs[1:], strict=True):
         for k in keys:
-            default = defaults.get(k)
-            if r["config"].get(k, default) != runs[0]["config"].get(k, default):
+            if setting(r, k) != setting(runs[0], k):
                 raise SystemExit(f"physics_bench: error: {p} has another {k} than {paths[0]}")
     out = dict(runs[0])
     for section in ("placement", "placement_rndf", "grasp"):

@@ -104,3 +104,46 @@ def test_runs_with_other_views_do_not_combine(physics_bench, tmp_path) -> None:
     }
     with pytest.raises(SystemExit, match="another views"):
         physics_bench.combine([run("c", "single"), run("d", "all")])
+
+
+def test_parent_views_apply_to_the_parent_only(physics_bench, meshes) -> None:
+    args = physics_bench.parse(
+        ["--meshes", str(meshes), "--tasks", "mug_on_tree", "--grasp", "", "--parent-views", "all"]
+    )
+    ctx = physics_bench.Context(args)
+    assert (ctx.views, ctx.parent_views) == ("single", "all")
+    assert _context(physics_bench, meshes, "rndf").parent_views == "rndf"  # default: --views
+    mesh = make_mesh("mug", seed=3)
+    T = physics_bench.resting_pose(mesh, np.eye(3), (0.1, -0.2))
+    child = ctx.perceive(mesh, T, np.random.default_rng(7), 0)
+    parent = ctx.perceive(mesh, T, np.random.default_rng(7), 0, views=ctx.parent_views)
+    alone = _context(physics_bench, meshes, "single").perceive(mesh, T, np.random.default_rng(7), 0)
+    np.testing.assert_array_equal(child.cloud, alone.cloud)  # the child: one view, as before
+    whole = _context(physics_bench, meshes, "all").perceive(mesh, T, np.random.default_rng(7), 0)
+    assert parent.camera is None  # the parent: its whole surface
+    np.testing.assert_array_equal(parent.cloud, whole.cloud)
+
+
+def test_runs_with_other_parent_views_do_not_combine(physics_bench, tmp_path) -> None:
+    def run(name, **cfg):
+        path = tmp_path / f"{name}.json"
+        config = {"seed": 3, "trials": 2, "judge": "both", "conditions": ["upright"], **cfg}
+        path.write_text(
+            json.dumps(
+                {
+                    "format": physics_bench.FORMAT,
+                    "placement": {name: {"trials": 2, "upright": 1.0}},
+                    "grasp": {},
+                    "config": config,
+                    "seconds": 1.0,
+                    "records": [],
+                }
+            )
+        )
+        return path
+
+    # a run from before --parent-views saw its parents as its children
+    old, new = run("a", views="all"), run("b", views="all", parent_views="all")
+    assert physics_bench.combine([old, new])["placement"].keys() == {"a", "b"}
+    with pytest.raises(SystemExit, match="another parent_views"):
+        physics_bench.combine([run("c", views="single"), run("d", parent_views="all")])
