@@ -77,33 +77,33 @@ def test_all_views_see_the_whole_surface_of_the_same_draw(physics_bench, meshes)
     assert np.abs(world.nearest.signed_distance(whole.cloud[::20])).max() < 1e-4
 
 
+def _run_file(physics_bench, tmp_path, name: str, **config):
+    """A one-task result file of a run with these config settings (besides the shared ones)."""
+    path = tmp_path / f"{name}.json"
+    cfg = {"seed": 3, "trials": 2, "judge": "both", "conditions": ["upright"], **config}
+    result = {
+        "format": physics_bench.FORMAT,
+        "placement": {name: {"trials": 2, "upright": 1.0}},
+        "grasp": {},
+        "config": cfg,
+        "seconds": 1.0,
+        "records": [],
+    }
+    path.write_text(json.dumps(result))
+    return path
+
+
 def test_runs_with_other_views_do_not_combine(physics_bench, tmp_path) -> None:
-    def run(name, views):
-        cfg = {"seed": 3, "trials": 2, "judge": "both", "conditions": ["upright"]}
-        if views is not None:
-            cfg["views"] = views
-        path = tmp_path / f"{name}.json"
-        path.write_text(
-            json.dumps(
-                {
-                    "format": physics_bench.FORMAT,
-                    "placement": {name: {"trials": 2, "upright": 1.0}},
-                    "grasp": {},
-                    "config": cfg,
-                    "seconds": 1.0,
-                    "records": [],
-                }
-            )
-        )
-        return path
+    def run(name, **cfg):
+        return _run_file(physics_bench, tmp_path, name, **cfg)
 
     # a run from before --views existed saw single views
-    assert physics_bench.combine([run("a", None), run("b", "single")])["placement"].keys() == {
+    assert physics_bench.combine([run("a"), run("b", views="single")])["placement"].keys() == {
         "a",
         "b",
     }
     with pytest.raises(SystemExit, match="another views"):
-        physics_bench.combine([run("c", "single"), run("d", "all")])
+        physics_bench.combine([run("c", views="single"), run("d", views="all")])
 
 
 def test_parent_views_apply_to_the_parent_only(physics_bench, meshes) -> None:
@@ -126,21 +126,7 @@ def test_parent_views_apply_to_the_parent_only(physics_bench, meshes) -> None:
 
 def test_runs_with_other_parent_views_do_not_combine(physics_bench, tmp_path) -> None:
     def run(name, **cfg):
-        path = tmp_path / f"{name}.json"
-        config = {"seed": 3, "trials": 2, "judge": "both", "conditions": ["upright"], **cfg}
-        path.write_text(
-            json.dumps(
-                {
-                    "format": physics_bench.FORMAT,
-                    "placement": {name: {"trials": 2, "upright": 1.0}},
-                    "grasp": {},
-                    "config": config,
-                    "seconds": 1.0,
-                    "records": [],
-                }
-            )
-        )
-        return path
+        return _run_file(physics_bench, tmp_path, name, **cfg)
 
     # a run from before --parent-views saw its parents as its children
     old, new = run("a", views="all"), run("b", views="all", parent_views="all")
