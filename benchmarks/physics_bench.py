@@ -172,14 +172,21 @@ HANDLE_SEEN_MIN = 40
 HANDLE_NEAR = 0.003  # m
 
 
+def foot_axis(vertices: np.ndarray) -> np.ndarray:
+    """(x, y) of an upright mug's vertical axis: the centre of its lowest 3 % (the round
+    foot, which no handle reaches down to)."""
+    v = np.asarray(vertices)
+    foot = v[v[:, 2] < v[:, 2].min() + 0.03 * np.ptp(v[:, 2])]
+    return 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+
+
 def handle_surface(mesh: trimesh.Trimesh, n: int = 20000, seed: int = 0) -> np.ndarray:
     """Surface samples (mesh frame, (M, 3)) of an upright mug's handle: those farther from
     the axis through its foot's centre than 1.25x the body's median radius above 30 % of
     its height. On the five ShapeNet mugs: 3-8 % of the surface, within 11 degrees of
     one direction about the axis."""
     v = np.asarray(mesh.vertices)
-    foot = v[v[:, 2] < v[:, 2].min() + 0.03 * np.ptp(v[:, 2])]
-    axis = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
+    axis = foot_axis(v)
     pts, _ = trimesh.sample.sample_surface(mesh, n, seed=seed)
     r = np.linalg.norm(pts[:, :2] - axis, axis=1)
     body = r[pts[:, 2] > v[:, 2].min() + 0.3 * np.ptp(v[:, 2])]
@@ -190,13 +197,15 @@ def handle_seen_points(mesh: trimesh.Trimesh, T_world_object: np.ndarray, cloud)
     """How many observed points (world) lie within HANDLE_NEAR of the mug's true handle."""
     from scipy.spatial import cKDTree
 
+    from warp.kabsch import transform_points
+
     h = handle_surface(mesh)
-    T = np.asarray(T_world_object, dtype=np.float64)
     c = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
     c = c[np.isfinite(c).all(axis=1)]
     if not len(h) or not len(c):
         return 0
-    return int((cKDTree(h @ T[:3, :3].T + T[:3, 3]).query(c)[0] < HANDLE_NEAR).sum())
+    handle = transform_points(np.asarray(T_world_object, dtype=np.float64), h)
+    return int((cKDTree(handle).query(c)[0] < HANDLE_NEAR).sum())
 
 
 def random_yaw_pose(rng, xy_centre, spread=0.05) -> np.ndarray:
@@ -323,9 +332,7 @@ def handle_along_x(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     reaches farthest from the axis through the centre of the (round) foot, which no
     handle reaches down to."""
     v = np.asarray(mesh.vertices)
-    foot = v[v[:, 2] < v[:, 2].min() + 0.03 * np.ptp(v[:, 2])]
-    axis = 0.5 * (foot[:, :2].min(axis=0) + foot[:, :2].max(axis=0))
-    off = v[:, :2] - axis
+    off = v[:, :2] - foot_axis(v)
     r = np.linalg.norm(off, axis=1)
     d = off[r >= np.percentile(r, 97)].mean(axis=0)
     m = mesh.copy()
@@ -503,7 +510,7 @@ class Context:
             self.transfer_options["lift"] = args.lift
         self.noise = not args.no_noise
         self.views = args.views
-        self.parent_views = args.parent_views or args.views
+        self.parent_views = args.parent_views
         self.models_dir = args.models
         self.fit_retries = args.fit_retries
         self.demos_dir = args.demos
@@ -696,7 +703,7 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
             "lift": args.lift,
             "noise": not args.no_noise,
             "views": args.views,
-            "parent_views": args.parent_views or args.views,
+            "parent_views": args.parent_views,
             "conditions": list(args.conditions),
             "judge": args.judge,
             "fit_retries": args.fit_retries,
@@ -713,12 +720,13 @@ def handle_split(records: list[dict], key: str = "") -> dict:
     """Success of mug-child trials split by whether the view saw the handle: {"seen" |
     "unseen": {"trials": n, "rate": rate}} ({} when no record counts handle points)."""
     rs = [r for r in records if "handle_seen_points" in r]
+    if not rs:
+        return {}
     out = {}
     for name, seen in (("seen", True), ("unseen", False)):
         sel = [r for r in rs if (r["handle_seen_points"] >= HANDLE_SEEN_MIN) == seen]
-        if rs:
-            rate = sum(r[f"{key}success"] for r in sel) / len(sel) if sel else None
-            out[name] = {"trials": len(sel), "rate": rate}
+        rate = sum(r[f"{key}success"] for r in sel) / len(sel) if sel else None
+        out[name] = {"trials": len(sel), "rate": rate}
     return out
 
 
@@ -855,6 +863,7 @@ def parse(argv=None):
     args = ap.parse_args(argv)
     if args.combine:
         return args
+    args.parent_views = args.parent_views or args.views
     by_name = {t.name: t for t in TASKS}
     names = [n for n in args.tasks.split(",") if n]
     unknown = [n for n in names if n not in by_name]

@@ -5,6 +5,7 @@ not combine."""
 
 from __future__ import annotations
 
+import functools
 import json
 
 import numpy as np
@@ -94,8 +95,7 @@ def _run_file(physics_bench, tmp_path, name: str, **config):
 
 
 def test_runs_with_other_views_do_not_combine(physics_bench, tmp_path) -> None:
-    def run(name, **cfg):
-        return _run_file(physics_bench, tmp_path, name, **cfg)
+    run = functools.partial(_run_file, physics_bench, tmp_path)
 
     # a run from before --views existed saw single views
     assert physics_bench.combine([run("a"), run("b", views="single")])["placement"].keys() == {
@@ -125,8 +125,7 @@ def test_parent_views_apply_to_the_parent_only(physics_bench, meshes) -> None:
 
 
 def test_runs_with_other_parent_views_do_not_combine(physics_bench, tmp_path) -> None:
-    def run(name, **cfg):
-        return _run_file(physics_bench, tmp_path, name, **cfg)
+    run = functools.partial(_run_file, physics_bench, tmp_path)
 
     # a run from before --parent-views saw its parents as its children
     old, new = run("a", views="all"), run("b", views="all", parent_views="all")
