@@ -170,6 +170,10 @@ def rack_for(rack: trimesh.Trimesh, child_raw: trimesh.Trimesh, child: trimesh.T
 # points on the rack views, 43 or more on the tree views; unseen ones at most 26 and 37.
 HANDLE_SEEN_MIN = 40
 HANDLE_NEAR = 0.003  # m
+# The method's own view of the same thing: a placement's `child_seen` (the fraction of the
+# demo's child anchors with an observed point within 1 cm of where the fit put them). One
+# view, seed 3, mug on rack: below 0.5 the rack held 33 / 18 % of mugs, above it 73 / 79 %.
+CHILD_SEEN_SPLIT = 0.5
 
 
 def foot_axis(vertices: np.ndarray) -> np.ndarray:
@@ -424,7 +428,13 @@ def placement_trial(task, condition, k, ctx) -> dict:
         fit_c = fit(model_c, seen_c, condition == "upright", ctx.seed + k, ctx.fit_retries)
         fit_p = fit(model_p, seen_p, True, ctx.seed + k, ctx.fit_retries)
         demo = ctx.trial_place_demo(task, model_c, model_p)
-        placement = demo.transfer(fit_c, fit_p, parent_cloud=seen_p.cloud, **ctx.transfer_options)
+        placement = demo.transfer(
+            fit_c,
+            fit_p,
+            parent_cloud=seen_p.cloud,
+            child_cloud=seen_c.cloud,
+            **ctx.transfer_options,
+        )
     except Exception as exc:  # a failed fit or transfer is a failed trial, with its reason
         why = f"perception: {type(exc).__name__}: {exc}"
         extra = {"rndf_success": False, "rndf_reason": why} if len(ctx.judges) > 1 else {}
@@ -433,6 +443,8 @@ def placement_trial(task, condition, k, ctx) -> dict:
     motion = placement.T_world_child @ np.linalg.inv(fit_c.T_world_object)
     T_new = motion @ T_child
     rec["fit_confidence"] = [round(float(fit_c.confidence), 3), round(float(fit_p.confidence), 3)]
+    rec["child_seen"] = round(float(placement.child_seen), 3)
+    rec["parent_seen"] = round(float(placement.parent_seen), 3)
     for judge in ctx.judges:
         config = ctx.place_config if judge == "ours" else rndf_settings(ctx.place_config)
         if task.hang:  # swinging into a hang drops the centre far; judge where it rests
@@ -664,9 +676,10 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
                 entry[f"{cond}_failures"] = dict(
                     Counter(r[f"{key}reason"].split(":")[0] for r in rs if not r[f"{key}success"])
                 )
-                by_handle = handle_split(rs, key)
-                if by_handle:
-                    entry[f"{cond}_by_handle"] = by_handle
+                for name, split in (("handle", handle_split), ("child_seen", seen_split)):
+                    by = split(rs, key)
+                    if by:
+                        entry[f"{cond}_by_{name}"] = by
             entry["paper"] = {
                 "upright": PAPER[task.name][0] / 100,
                 "arbitrary": PAPER[task.name][1] / 100,
@@ -716,18 +729,28 @@ def summarise(records: list[dict], args, ctx, seconds: float) -> dict:
     }
 
 
-def handle_split(records: list[dict], key: str = "") -> dict:
-    """Success of mug-child trials split by whether the view saw the handle: {"seen" |
-    "unseen": {"trials": n, "rate": rate}} ({} when no record counts handle points)."""
-    rs = [r for r in records if "handle_seen_points" in r]
+def success_split(records: list[dict], key: str, field: str, at_least: float) -> dict:
+    """Success of the trials that record `field`, split at `at_least`: {"seen" |
+    "unseen": {"trials": n, "rate": rate}} ({} when no record has the field)."""
+    rs = [r for r in records if field in r]
     if not rs:
         return {}
     out = {}
     for name, seen in (("seen", True), ("unseen", False)):
-        sel = [r for r in rs if (r["handle_seen_points"] >= HANDLE_SEEN_MIN) == seen]
+        sel = [r for r in rs if (r[field] >= at_least) == seen]
         rate = sum(r[f"{key}success"] for r in sel) / len(sel) if sel else None
         out[name] = {"trials": len(sel), "rate": rate}
     return out
+
+
+def handle_split(records: list[dict], key: str = "") -> dict:
+    """Mug-child trials split by whether the view saw the true handle (ground truth)."""
+    return success_split(records, key, "handle_seen_points", HANDLE_SEEN_MIN)
+
+
+def seen_split(records: list[dict], key: str = "") -> dict:
+    """Trials split by the placement's own `child_seen` (what the method can know)."""
+    return success_split(records, key, "child_seen", CHILD_SEEN_SPLIT)
 
 
 def pct(v) -> str:
@@ -748,17 +771,20 @@ def table(summary: dict) -> str:
             r = rndf[name]
             row += f"         {pct(r.get('upright'))} / {pct(r.get('arbitrary'))}"
         lines.append(row + f"          {up:3d} / {arb:3d}      {e['trials']:4d}")
-    split = [
-        (name, cond, judge_name, e[f"{cond}_by_handle"])
-        for judge_name, section in ((first, summary["placement"]), ("R-NDF", rndf or {}))
-        for name, e in section.items()
-        for cond in CONDITIONS
-        if f"{cond}_by_handle" in e
-    ]
-    if split:
-        lines.append(
-            f"Mug children by handle in view (>= {HANDLE_SEEN_MIN} points): success % (trials)"
-        )
+    titles = (
+        ("handle", f"Mug children by handle in view (>= {HANDLE_SEEN_MIN} points)"),
+        ("child_seen", f"Placements by child_seen (>= {CHILD_SEEN_SPLIT})"),
+    )
+    for field, title in titles:
+        split = [
+            (name, cond, judge_name, e[f"{cond}_by_{field}"])
+            for judge_name, section in ((first, summary["placement"]), ("R-NDF", rndf or {}))
+            for name, e in section.items()
+            for cond in CONDITIONS
+            if f"{cond}_by_{field}" in e
+        ]
+        if split:
+            lines.append(f"{title}: success % (trials)")
         for name, cond, judge_name, h in split:
             seen, unseen = h["seen"], h["unseen"]
             lines.append(

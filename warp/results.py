@@ -64,3 +64,7 @@ class Placement:
     T_parent_child: np.ndarray  # (4, 4) float64
     score: float
     demo: str
+    # fraction of the demo's interaction points that the view saw near where the fit put
+    # them (`warp.interaction.seen_fraction`); None without that object's cloud
+    child_seen: float | None = None
+    parent_seen: float | None = None

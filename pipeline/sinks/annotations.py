@@ -1,8 +1,8 @@
 """Annotations sink: one JSON object per line per frame, a schema other tools read.
 
-Line schema (version 1; every line one frame, keys always present):
+Line schema (version 2; every line one frame, keys always present):
 
-    {"version": 1, "frame": int, "t_ns": int, "source": str,
+    {"version": 2, "frame": int, "t_ns": int, "source": str,
      "table": {"normal": [3], "offset": float} | null,
      "objects": [{"id": str, "label": str, "score": float | null, "box_xyxy": [4],
                   "pose": 4x4 | null, "scale": [3] | null, "latent": [d] | null,
@@ -13,10 +13,13 @@ Line schema (version 1; every line one frame, keys always present):
                               "demo": str, "collision_free": bool,
                               "opening": float | null}]}],
      "placements": [{"child": str, "parent": str, "pose": 4x4, "score": float | null,
-                     "demo": str}]}
+                     "demo": str,
+                     "seen": {"child": float | null, "parent": float | null}}]}
 
 `pose` is T_world_object (null without a fit), grasp poses T_world_gripper (best
-first), placement poses T_world_child; 4x4 as nested row lists. Non-finite scalars
+first), placement poses T_world_child; 4x4 as nested row lists. A placement's `seen`
+is the fraction of its demo's interaction points on each object that the view saw
+(null without that object's cloud). Version 1 files (no `seen`) still read. Non-finite scalars
 are written as null. The table plane is normal . x + offset = 0 with the normal
 pointing up. The world is the camera frame when the log has no TF.
 """
@@ -35,7 +38,8 @@ from pipeline.errors import PipelineError
 from pipeline.sinks.base import BaseSink, check_writable, prepare_output
 from pipeline.types import FrameResult, ObjectResult
 
-ANNOTATIONS_VERSION = 1
+ANNOTATIONS_VERSION = 2
+READABLE_VERSIONS = (1, 2)  # version 1: placements without "seen"
 STATUSES = ("ok", "rejected", "failed")
 
 
@@ -121,6 +125,10 @@ def frame_record(result: FrameResult) -> dict[str, Any]:
                 "pose": _array(p.T_world_child, (4, 4), f"placement of {p.child!r} pose", False),
                 "score": _scalar(p.score),
                 "demo": str(p.demo),
+                "seen": {
+                    "child": None if p.child_seen is None else _scalar(p.child_seen),
+                    "parent": None if p.parent_seen is None else _scalar(p.parent_seen),
+                },
             }
             for p in result.placements
         ],
@@ -130,6 +138,10 @@ def frame_record(result: FrameResult) -> dict[str, Any]:
 # -- validation ------------------------------------------------------------------------
 def _is_num(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+def _is_fraction(x: Any) -> bool:
+    return _is_num(x) and 0.0 <= x <= 1.0
 
 
 def _is_int(x: Any) -> bool:
@@ -172,15 +184,18 @@ def _check_opt(x: Any, pred, what: str, where: str) -> None:
 OBJECT_KEYS = ("id", "label", "score", "box_xyxy", "pose", "scale", "latent", "confidence",
                "cost", "status", "reason", "mesh", "grasps")  # fmt: skip
 GRASP_KEYS = ("pose", "width", "score", "demo", "collision_free", "opening")
-PLACEMENT_KEYS = ("child", "parent", "pose", "score", "demo")
+PLACEMENT_KEYS = ("child", "parent", "pose", "score", "demo", "seen")  # "seen": version 2
 FRAME_KEYS = ("version", "frame", "t_ns", "source", "table", "objects", "placements")
 
 
 def validate_record(rec: Any) -> None:
     """Raise ValueError naming the first field of `rec` that breaks the schema."""
     _check_keys(rec, FRAME_KEYS, "line")
-    if rec["version"] != ANNOTATIONS_VERSION:
-        raise ValueError(f"unsupported version {rec['version']!r} (expected {ANNOTATIONS_VERSION})")
+    if not _is_int(rec["version"]) or rec["version"] not in READABLE_VERSIONS:
+        raise ValueError(
+            f"unsupported version {rec['version']!r} "
+            f"(expected one of {', '.join(map(str, READABLE_VERSIONS))})"
+        )
     if not _is_int(rec["frame"]) or rec["frame"] < 0:
         raise ValueError("frame must be a non-negative integer")
     if not _is_int(rec["t_ns"]):
@@ -226,12 +241,17 @@ def validate_record(rec: Any) -> None:
         raise ValueError("placements must be a list")
     for k, p in enumerate(rec["placements"]):
         pw = f"placements[{k}]"
-        _check_keys(p, PLACEMENT_KEYS, pw)
+        keys = PLACEMENT_KEYS if rec["version"] >= 2 else PLACEMENT_KEYS[:-1]
+        _check_keys(p, keys, pw)
         for key in ("child", "parent", "demo"):
             if not isinstance(p[key], str):
                 raise ValueError(f"{pw}.{key} must be a string")
         _check_mat(p["pose"], f"{pw}.pose")
         _check_opt(p["score"], _is_num, "a finite number", f"{pw}.score")
+        if "seen" in keys:
+            _check_keys(p["seen"], ("child", "parent"), f"{pw}.seen")
+            for key in ("child", "parent"):
+                _check_opt(p["seen"][key], _is_fraction, "a number in [0, 1]", f"{pw}.seen.{key}")
 
 
 def read_annotations(path: str | os.PathLike[str]) -> list[dict[str, Any]]:

@@ -191,6 +191,13 @@ def subsample(points: np.ndarray, max_points: int) -> np.ndarray:
     return pts[::step]
 
 
+def placement_seen(placement) -> dict[str, float]:
+    """{"child_seen": f, "parent_seen": f} for the fractions a placement knows (both
+    sinks show them beside the predicted child)."""
+    out = {"child_seen": placement.child_seen, "parent_seen": placement.parent_seen}
+    return {k: float(v) for k, v in out.items() if v is not None}
+
+
 def best_placements(placements: tuple) -> dict[str, object]:
     """Highest-scoring placement per child id (NaN scores rank last)."""
     best: dict[str, object] = {}

@@ -48,6 +48,7 @@ from pipeline.sinks.geometry import (
     class_color,
     mask_image,
     objects_centre,
+    placement_seen,
     split_pose,
     table_patch,
 )
@@ -171,6 +172,9 @@ class McapSink(BaseSink):
             )
             entity.metadata.add(key="parent", value=placement.parent)
             entity.metadata.add(key="demo", value=placement.demo)
+            entity.metadata.add(key="score", value=f"{placement.score:.4f}")
+            for key, seen in placement_seen(placement).items():
+                entity.metadata.add(key=key, value=f"{seen:.3f}")
             put(f"/world/objects/{child}/placement", _scene(SceneUpdate, [entity]), "scene")
 
         if result.table is not None:

@@ -45,6 +45,7 @@ from pipeline.sinks.geometry import (
     class_color,
     mask_image,
     objects_centre,
+    placement_seen,
     subsample,
     table_patch,
 )
@@ -166,6 +167,13 @@ class RerunSink(BaseSink):
                     triangle_indices=np.asarray(mesh.faces, np.uint32),
                     vertex_normals=np.asarray(mesh.vertex_normals, np.float32),
                     albedo_factor=(*PLACEMENT_RGB, 160),
+                ),
+                # shown in the selection panel: which demo, how good, how much was seen
+                rr.AnyValues(
+                    parent=placement.parent,
+                    demo=placement.demo,
+                    score=float(placement.score),
+                    **placement_seen(placement),
                 ),
             )
         self._log_table(result)

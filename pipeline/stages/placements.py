@@ -44,6 +44,7 @@ class PlacementStage:
                             child=child.id,
                             parent=parent.id,
                             parent_cloud=parent.cloud,  # a hung child's branch, as seen
+                            child_cloud=child.cloud,  # how much of the demo the view saw
                         )
                     )
                 except WarpError:

@@ -92,6 +92,37 @@ def test_mug_on_tree_transfers_through_the_new_handle(shapes, demo_setup) -> Non
     assert far > 1.0
 
 
+def test_placement_says_how_much_of_the_demo_the_view_saw(shapes, demo_setup) -> None:
+    """A view of the handle's side sees the anchors the branch goes through; a view of
+    the far side (the handle hidden behind the body) does not."""
+    _, _, child, parent = demo_setup
+    demo = PlaceDemo.from_fits(child, parent, name="mug_on_tree")
+    mug_b = shapes.MugShape(radius=0.048, height=0.12, handle_radius=0.036, handle_z=0.07)
+    T_mug = shapes.pose(2.0, (0.3, -0.3, 0))
+    new_child = shapes.make_fit("mug", *shapes.mug_points(mug_b), T_mug)
+    tree_b = shapes.TreeShape(branch_z=0.26)
+    new_parent = shapes.make_fit(
+        "tree", *shapes.tree_points(tree_b), shapes.pose(-1.0, (0, 0.5, 0))
+    )
+    blind = demo.transfer(new_child, new_parent)
+    assert blind.child_seen is None and blind.parent_seen is None
+
+    local = np.asarray(new_child.points_object)
+    world = np.asarray(new_child.points)
+    handle_side = world[local[:, 0] > 0.0]  # the handle points along the mug's +x
+    far_side = world[local[:, 0] < -0.01]
+    seen = demo.transfer(
+        new_child, new_parent, child_cloud=handle_side, parent_cloud=new_parent.points
+    )
+    hidden = demo.transfer(
+        new_child, new_parent, child_cloud=far_side, parent_cloud=np.zeros((0, 3))
+    )
+    assert seen.child_seen > 0.9 and seen.parent_seen == 1.0
+    assert hidden.child_seen < 0.1 and hidden.parent_seen == 0.0
+    # what was seen does not move the placement
+    np.testing.assert_allclose(seen.T_world_child, blind.T_world_child, atol=1e-9)
+
+
 def test_most_informative_demo_is_chosen(shapes, demo_setup) -> None:
     _, _, child, parent = demo_setup
     good = PlaceDemo.from_fits(child, parent, name="good")

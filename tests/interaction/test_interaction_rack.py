@@ -111,6 +111,8 @@ def test_process_hangs_the_seen_mug_on_the_seen_rack(tmp_path, capsys) -> None:
     (placed,) = frame["placements"]
     assert placed["demo"] == "mug_on_rack"
     assert (placed["child"], placed["parent"]) == (by_label["mug"]["id"], by_label["rack"]["id"])
+    # both clouds reached the transfer: it says how much of the demo the view saw
+    assert all(0.0 <= placed["seen"][k] <= 1.0 for k in ("child", "parent")), placed["seen"]
     with open_recording(rec) as r:
         gt = next(iter(r)).ground_truth
     truth = {}

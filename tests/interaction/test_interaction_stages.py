@@ -45,6 +45,8 @@ def test_placement_stage_adds_one_placement_per_placeable_pair(shapes, tmp_path)
     assert len(out.placements) == 1
     p = out.placements[0]
     assert (p.child, p.parent, p.demo) == ("mug_0", "tree_1", "mug_on_tree")
+    # both objects' clouds reach the transfer: every 7th fitted point sees all of the demo
+    assert p.child_seen > 0.95 and p.parent_seen > 0.95
     np.testing.assert_allclose(
         p.T_world_child, new_tree.T_world_object @ p.T_parent_child, atol=1e-9
     )

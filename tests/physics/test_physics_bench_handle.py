@@ -65,3 +65,18 @@ def test_success_is_split_by_handle_in_view(physics_bench) -> None:
     assert physics_bench.handle_split([{"success": True}]) == {}
     only_seen = physics_bench.handle_split(records[:2])
     assert only_seen["unseen"] == {"trials": 0, "rate": None}
+
+
+def test_success_is_split_by_the_placements_own_child_seen(physics_bench) -> None:
+    at = physics_bench.CHILD_SEEN_SPLIT
+    records = [
+        {"child_seen": at, "success": True, "rndf_success": True},
+        {"child_seen": 1.0, "success": True, "rndf_success": False},
+        {"child_seen": at - 0.01, "success": False, "rndf_success": True},
+    ]
+    assert physics_bench.seen_split(records) == {
+        "seen": {"trials": 2, "rate": 1.0},
+        "unseen": {"trials": 1, "rate": 0.0},
+    }
+    assert physics_bench.seen_split(records, "rndf_")["seen"] == {"trials": 2, "rate": 0.5}
+    assert physics_bench.seen_split([{"success": True}]) == {}

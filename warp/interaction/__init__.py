@@ -12,6 +12,7 @@ from pathlib import Path
 
 from warp.demo_io import read_demo
 from warp.errors import WarpError
+from warp.interaction.common import seen_fraction
 from warp.interaction.grasp import (
     GraspDemo,
     GraspDemoConfig,
@@ -48,6 +49,7 @@ __all__ = [
     "place_demos",
     "rank_grasps",
     "resolve_penetration",
+    "seen_fraction",
     "select_place_demo",
     "shipped_demos_dir",
 ]

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 
 def farthest_point_indices(points: np.ndarray, k: int, seed: int = 0) -> np.ndarray:
@@ -25,6 +26,22 @@ def farthest_point_indices(points: np.ndarray, k: int, seed: int = 0) -> np.ndar
         out[i] = int(np.argmax(d))
         d = np.minimum(d, np.sum((pts - pts[out[i]]) ** 2, axis=1))
     return out
+
+
+def seen_fraction(points: np.ndarray, cloud: np.ndarray | None, within: float) -> float | None:
+    """Fraction of `points` (N, 3) with an observed `cloud` point (M, 3, same frame)
+    within `within` metres: how much of a transfer rests on geometry the view saw rather
+    than on the shape prior. None without a cloud, 0.0 for an empty one."""
+    if cloud is None:
+        return None
+    cloud = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
+    pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return None
+    if len(cloud) == 0:
+        return 0.0
+    dist, _ = cKDTree(cloud).query(pts, distance_upper_bound=within)
+    return float(np.mean(dist <= within))
 
 
 def inverse(T: np.ndarray) -> np.ndarray:

@@ -24,13 +24,17 @@ from scipy.spatial import cKDTree
 
 from warp.demo_io import read_demo, write_demo
 from warp.errors import WarpError
-from warp.interaction.common import farthest_point_indices, inverse, jsonable
+from warp.interaction.common import farthest_point_indices, inverse, jsonable, seen_fraction
 from warp.interaction.hang import RodConfig, hang_release
 from warp.kabsch import kabsch, transform_points
 from warp.raycast import occupied, raycasting_scene
 from warp.results import Placement, ShapeFit
 
 DEFAULT_LIFT = 0.005  # m, release height when a demo does not set its own
+# m: an interaction point counts as seen with an observed point this close. A mug's
+# handle seen from outside puts its inner side (where the branch goes) within a handle's
+# thickness of the view; a hidden one lies behind the body, 2 cm or more from it.
+SEEN_WITHIN = 0.01
 RELEASES = ("drop", "hang")  # metadata["release"]: set down and lifted, or hung at rest
 
 
@@ -152,6 +156,8 @@ class PlaceDemo:
         resolve: bool = True,
         lift: float | None = None,
         parent_cloud: np.ndarray | None = None,
+        child_cloud: np.ndarray | None = None,
+        seen_within: float = SEEN_WITHIN,
     ) -> Placement:
         """Where to put the child relative to the parent (both fits in the world frame).
 
@@ -169,6 +175,12 @@ class PlaceDemo:
         points), lifted by `lift` or else the demo's `metadata["hang_lift"]` (none: 0);
         `parent_cloud`, the parent's observed points (world, (N, 3)), lets that release
         measure the branch on them.
+
+        With an object's observed points, `child_seen` / `parent_seen` give the fraction
+        of the demo's interaction points on it (the child's anchors, the parent's points)
+        with an observed point within `seen_within`, where the fit put them: what the
+        placement rests on that the view saw, not the shape prior. Low values flag a
+        guess (a mug's handle hidden behind its body); ours, not in the paper.
         """
         if child_fit.points.shape[0] != self.n_child_points:
             raise WarpError(
@@ -212,6 +224,7 @@ class PlaceDemo:
         if lift:
             T_world_child = T_world_child.copy()
             T_world_child[:3, 3] += lift * np.asarray(parent_fit.T_world_object)[:3, 2]
+        anchors = np.asarray(child_fit.points)[np.unique(self.knn)]
         return Placement(
             child=child,
             parent=parent,
@@ -219,6 +232,8 @@ class PlaceDemo:
             T_parent_child=inverse(parent_fit.T_world_object) @ T_world_child,
             score=float(np.exp(-rms / residual_scale)),
             demo=self.name,
+            child_seen=seen_fraction(anchors, child_cloud, seen_within),
+            parent_seen=seen_fraction(target, parent_cloud, seen_within),
         )
 
     def save(self, path: str | Path) -> Path:

@@ -145,6 +145,8 @@ def build_results() -> list[FrameResult]:
         T_parent_child=np.linalg.inv(T_obj0) @ T_child,
         score=0.77,
         demo="box_on_box",
+        child_seen=0.25,
+        parent_seen=None,
     )
     inliers = np.stack(np.meshgrid(np.linspace(-0.3, 0.3, 12), np.linspace(-0.2, 0.2, 9)), -1)
     inliers = np.concatenate([inliers.reshape(-1, 2), np.zeros((108, 1))], axis=1).astype(

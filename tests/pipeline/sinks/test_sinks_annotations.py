@@ -22,7 +22,7 @@ def test_round_trip(tmp_path, frame_results) -> None:
     assert len(recs) == 2 and len(path.read_text().splitlines()) == 2
     r0, a0 = frame_results[0], recs[0]
     assert (a0["version"], a0["frame"], a0["t_ns"], a0["source"]) == (
-        1,
+        2,
         0,
         r0.frame.t_ns,
         "synthetic.mcap",
@@ -47,7 +47,30 @@ def test_round_trip(tmp_path, frame_results) -> None:
     (p,) = a0["placements"]
     assert (p["child"], p["parent"], p["demo"]) == ("box-1", "box-0", "box_on_box")
     np.testing.assert_allclose(p["pose"], r0.placements[0].T_world_child)
+    assert p["seen"] == {"child": pytest.approx(0.25), "parent": None}
     assert recs[1]["placements"] == [] and len(recs[1]["objects"]) == 1
+
+
+def test_version_1_lines_still_read(tmp_path, frame_results) -> None:
+    """Files written before placements had "seen" (version 1) read as they are; a
+    version 1 line carrying it, or a version 2 line without it, is refused."""
+    old = _good_line(frame_results)
+    old["version"] = 1
+    for p in old["placements"]:
+        del p["seen"]
+    path = tmp_path / "v1.jsonl"
+    path.write_text(json.dumps(old) + "\n")
+    (rec,) = read_annotations(path)
+    assert rec["version"] == 1 and "seen" not in rec["placements"][0]
+    old["placements"][0]["seen"] = {"child": 1.0, "parent": 1.0}
+    path.write_text(json.dumps(old) + "\n")
+    with pytest.raises(PipelineError, match=r"placements\[0\] has unknown keys seen"):
+        read_annotations(path)
+    new = _good_line(frame_results)
+    del new["placements"][0]["seen"]
+    path.write_text(json.dumps(new) + "\n")
+    with pytest.raises(PipelineError, match=r"placements\[0\] lacks seen"):
+        read_annotations(path)
 
 
 def test_lines_are_flushed_as_written(tmp_path, frame_results) -> None:
@@ -93,7 +116,8 @@ def _good_line(frame_results) -> dict:
     [
         (lambda r: r.pop("t_ns"), "lacks t_ns"),
         (lambda r: r.update(extra=1), "unknown keys extra"),
-        (lambda r: r.update(version=2), "unsupported version"),
+        (lambda r: r.update(version=3), "unsupported version"),
+        (lambda r: r.update(version=True), "unsupported version"),
         (lambda r: r.update(frame=-1), "frame must be"),
         (lambda r: r.update(t_ns=1.5), "t_ns must be an integer"),
         (lambda r: r["table"].update(normal=[0, 1]), "table.normal"),
@@ -106,6 +130,8 @@ def _good_line(frame_results) -> dict:
         ),
         (lambda r: r["objects"][0]["grasps"][0].pop("demo"), r"grasps\[0\] lacks demo"),
         (lambda r: r["placements"][0].update(child=3), r"placements\[0\].child"),
+        (lambda r: r["placements"][0]["seen"].update(child=1.5), r"placements\[0\].seen.child"),
+        (lambda r: r["placements"][0]["seen"].pop("parent"), r"placements\[0\].seen lacks parent"),
         (lambda r: r.update(objects={}), "objects must be a list"),
     ],
 )

@@ -139,6 +139,9 @@ def test_message_contents(mcap_file, frame_results) -> None:
     np.testing.assert_allclose(
         _pose_matrix(placement.triangles[0].pose), r0.placements[0].T_world_child, atol=1e-9
     )
+    meta = {kv.key: kv.value for kv in placement.metadata}
+    assert meta["demo"] == "box_on_box" and float(meta["score"]) == pytest.approx(0.77)
+    assert float(meta["child_seen"]) == pytest.approx(0.25) and "parent_seen" not in meta
     # In frame 1 box-1 is gone: its topics get an update that deletes and adds nothing.
     gone = by_topic["/world/objects/box-1/mesh"][1]
     assert len(gone.entities) == 0 and len(gone.deletions) == 1

@@ -78,6 +78,8 @@ def test_rrd_components_at_entities(tmp_path, frame_results, rerun_cli, run) -> 
         "/world/objects/box-0/mesh@Mesh3D:vertex_positions",
         "/world/objects/box-0/grasps/0@LineStrips3D:strips",
         "/world/objects/box-1/placement@Mesh3D:triangle_indices",
+        "/world/objects/box-1/placement@child_seen",
+        "/world/objects/box-1/placement@score",
         "/world/objects@Clear:is_recursive",
     ):
         assert needle in out, needle
