@@ -179,8 +179,10 @@ class PlaceDemo:
         With an object's observed points, `child_seen` / `parent_seen` give the fraction
         of the demo's interaction points on it (the child's anchors, the parent's points)
         with an observed point within `seen_within`, where the fit put them: what the
-        placement rests on that the view saw, not the shape prior. Low values flag a
-        guess (a mug's handle hidden behind its body); ours, not in the paper.
+        placement rests on that the view saw, not the shape prior. For hangs, low values
+        flag a guess (a mug's handle hidden behind its body); a child set down touches
+        with its bottom, which no view of it standing on a table sees, so there it is low
+        whatever the view. Ours, not in the paper.
         """
         if child_fit.points.shape[0] != self.n_child_points:
             raise WarpError(
