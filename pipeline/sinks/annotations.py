@@ -125,10 +125,7 @@ def frame_record(result: FrameResult) -> dict[str, Any]:
                 "pose": _array(p.T_world_child, (4, 4), f"placement of {p.child!r} pose", False),
                 "score": _scalar(p.score),
                 "demo": str(p.demo),
-                "seen": {
-                    "child": None if p.child_seen is None else _scalar(p.child_seen),
-                    "parent": None if p.parent_seen is None else _scalar(p.parent_seen),
-                },
+                "seen": {"child": _scalar(p.child_seen), "parent": _scalar(p.parent_seen)},
             }
             for p in result.placements
         ],
@@ -184,7 +181,8 @@ def _check_opt(x: Any, pred, what: str, where: str) -> None:
 OBJECT_KEYS = ("id", "label", "score", "box_xyxy", "pose", "scale", "latent", "confidence",
                "cost", "status", "reason", "mesh", "grasps")  # fmt: skip
 GRASP_KEYS = ("pose", "width", "score", "demo", "collision_free", "opening")
-PLACEMENT_KEYS = ("child", "parent", "pose", "score", "demo", "seen")  # "seen": version 2
+PLACEMENT_KEYS_V1 = ("child", "parent", "pose", "score", "demo")
+PLACEMENT_KEYS = (*PLACEMENT_KEYS_V1, "seen")  # version 2
 FRAME_KEYS = ("version", "frame", "t_ns", "source", "table", "objects", "placements")
 
 
@@ -239,9 +237,9 @@ def validate_record(rec: Any) -> None:
                 raise ValueError(f"{gw}.collision_free must be true or false")
     if not isinstance(rec["placements"], list):
         raise ValueError("placements must be a list")
+    keys = PLACEMENT_KEYS if rec["version"] >= 2 else PLACEMENT_KEYS_V1
     for k, p in enumerate(rec["placements"]):
         pw = f"placements[{k}]"
-        keys = PLACEMENT_KEYS if rec["version"] >= 2 else PLACEMENT_KEYS[:-1]
         _check_keys(p, keys, pw)
         for key in ("child", "parent", "demo"):
             if not isinstance(p[key], str):

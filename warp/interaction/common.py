@@ -31,7 +31,8 @@ def farthest_point_indices(points: np.ndarray, k: int, seed: int = 0) -> np.ndar
 def seen_fraction(points: np.ndarray, cloud: np.ndarray | None, within: float) -> float | None:
     """Fraction of `points` (N, 3) with an observed `cloud` point (M, 3, same frame)
     within `within` metres: how much of a transfer rests on geometry the view saw rather
-    than on the shape prior. None without a cloud, 0.0 for an empty one."""
+    than on the shape prior. None without a cloud or without points, 0.0 for an empty
+    cloud."""
     if cloud is None:
         return None
     cloud = np.asarray(cloud, dtype=np.float64).reshape(-1, 3)
