@@ -407,7 +407,7 @@ def main() -> None:
         "--threads",
         type=int,
         default=None,
-        help="torch CPU threads for both presets (default: torch's)",
+        help="torch CPU threads for both presets (default: as `iw` runs, OMP_NUM_THREADS or 1)",
     )
     ap.add_argument("--device", default="cpu", help="torch device for the fits (cpu, cuda)")
     ap.add_argument("--out", type=Path, default=REPO / "benchmarks" / "results" / "warp.json")
@@ -416,6 +416,10 @@ def main() -> None:
         args.folds, args.clouds = 2, 1
     if args.threads:
         torch.set_num_threads(args.threads)
+    else:
+        from pipeline.run import configure_threads
+
+        configure_threads()
     if args.model_floor:
         if not args.meshes.is_dir():
             raise SystemExit(f"meshes folder not found: {args.meshes} (pass --meshes)")

@@ -222,9 +222,16 @@ def _nn_sqdist(obs: torch.Tensor, pts: torch.Tensor) -> torch.Tensor:
             from scipy.spatial import cKDTree
 
             o = obs.detach().numpy()
-            workers = torch.get_num_threads()
+            # One worker: for a few thousand queries, starting threads costs more than the
+            # query (2-4x slower with two on two cores). Unbalanced trees with 32-point
+            # leaves build and query about 1.4x faster here (same nearest points).
             j = torch.as_tensor(
-                np.stack([cKDTree(b).query(o, workers=workers)[1] for b in pts.detach().numpy()])
+                np.stack(
+                    [
+                        cKDTree(b, leafsize=32, balanced_tree=False).query(o)[1]
+                        for b in pts.detach().numpy()
+                    ]
+                )
             )
         else:
             d2 = torch.baddbmm(
@@ -274,14 +281,26 @@ def _objective(prob: _Problem, p: _Params, idx, obs, cfg: FitConfig, paper: bool
     return cost
 
 
-def _run_adam(prob, p, cfg, steps, n_model, n_obs, lr, gen, paper, free_tilt, patience=0):
-    """Optimise all restarts in `p` together; returns nothing (p is updated in place)."""
+def _run_adam(
+    prob, p, cfg, steps, n_model, n_obs, lr, gen, paper, free_tilt, patience=0, prune=None
+) -> _Params:
+    """Optimise all restarts in `p` together and return them. `prune` = (after, keep):
+    after that many steps only the `keep` restarts of lowest `_rank_cost` go on, with
+    their Adam moments (the same optimisation, on fewer restarts)."""
     params = p.leaves(cfg.fixed_scale is not None, free_tilt)
     # fused: one kernel for every parameter (the per-tensor loop cost ~2 ms a step on CPU)
     opt = torch.optim.Adam(params, lr=lr, fused=True)
     best, stall = math.inf, 0
     m_obs = prob.obs.shape[0]
-    for _ in range(steps):
+    for step in range(steps):
+        if prune is not None and step == prune[0] and p.v.shape[0] > prune[1]:
+            for x in params:
+                x.requires_grad_(False)
+            order = torch.argsort(_rank_cost(prob, p, cfg, gen))[: prune[1]]
+            p = p.select(order)
+            kept = p.leaves(cfg.fixed_scale is not None, free_tilt)
+            opt = _select_adam(opt, params, kept, order, lr)
+            params, best, stall = kept, math.inf, 0
         idx = torch.randint(0, prob.n, (n_model,), generator=gen).to(prob.dev)
         if n_obs is None or n_obs >= m_obs:
             obs = prob.obs
@@ -303,6 +322,36 @@ def _run_adam(prob, p, cfg, steps, n_model, n_obs, lr, gen, paper, free_tilt, pa
                     break
     for x in params:
         x.requires_grad_(False)
+    return p
+
+
+def _select_adam(opt, old: list[torch.Tensor], new: list[torch.Tensor], rows, lr: float):
+    """A fused Adam over `new`, the `rows` of the restarts in `old`, that goes on from
+    `opt`'s moments and step count for those rows."""
+    out = torch.optim.Adam(new, lr=lr, fused=True)
+    for a, b in zip(old, new, strict=True):
+        st = opt.state.get(a)
+        if st:
+            out.state[b] = {
+                "step": st["step"].clone(),
+                "exp_avg": st["exp_avg"][rows].clone(),
+                "exp_avg_sq": st["exp_avg_sq"][rows].clone(),
+            }
+    return out
+
+
+def _rank_cost(prob: _Problem, p: _Params, cfg: FitConfig, gen, points: int = 0) -> torch.Tensor:
+    """(B,) objective on `points` canonical and as many observed points (0: `_RANK_POINTS`
+    and all observed points): how restarts are ranked between and within stages."""
+    points = 0 if points >= _RANK_POINTS else points
+    n = min(prob.n, points or _RANK_POINTS)
+    m = prob.obs.shape[0]
+    with torch.no_grad():
+        idx = torch.randint(0, prob.n, (n,), generator=gen).to(prob.dev)
+        obs = prob.obs
+        if points and points < m:
+            obs = obs.index_select(0, torch.randperm(m, generator=gen)[:points].to(prob.dev))
+        return _objective(prob, p, idx, obs, cfg, False)
 
 
 def _full_cost(prob: _Problem, p: _Params, cfg: FitConfig, paper: bool) -> torch.Tensor:
@@ -422,6 +471,12 @@ def _cloud_turn(prob: _Problem, R: np.ndarray, t: np.ndarray) -> float | None:
 # that are not round, benchmarks/README.md, shape accuracy).
 _UPRIGHT_YAWS = 16
 _ROUND_YAWS = 4
+# Default preset, SE(3): up directions (Fibonacci sphere) and yaws about each; round
+# models need fewer yaws (their yaw is free but for the details that are not round),
+# a mug's handle all six (benchmarks/README.md, fit speed).
+_SE3_DIRS = 12
+_SE3_YAWS = 6
+_SE3_ROUND_YAWS = 2
 
 
 def _start_rotations(
@@ -437,7 +492,9 @@ def _start_rotations(
         return (torch.as_tensor(R_up)[None] @ rot_z(yaws)).float()
     if paper:
         return random_rotations(180, gen).float()
-    return torch.as_tensor(spread_rotations(12, 6), dtype=torch.float32)
+    return torch.as_tensor(
+        spread_rotations(_SE3_DIRS, _SE3_ROUND_YAWS if round_xy else _SE3_YAWS), dtype=torch.float32
+    )
 
 
 def _validate_points(points) -> np.ndarray:
@@ -582,7 +639,7 @@ def _fit_paper(prob, R0, cfg, upright, gen) -> _Params:
     best_cost, best = math.inf, None
     for i in range(0, R0.shape[0], 12):
         p = _init_params(prob, R0[i : i + 12], cfg, upright, cfg.init)
-        _run_adam(prob, p, cfg, 100, 1000, None, 1e-2, gen, True, free_tilt=False)
+        p = _run_adam(prob, p, cfg, 100, 1000, None, 1e-2, gen, True, free_tilt=False)
         c = _full_cost(prob, p, cfg, True)
         j = int(torch.argmin(c))
         if float(c[j]) < best_cost:
@@ -596,7 +653,8 @@ def _fit_paper(prob, R0, cfg, upright, gen) -> _Params:
 class _Stage:
     """One stage of the default search: Adam `steps` on `n_model` canonical and `n_obs`
     observed points drawn each step, then the `keep` lowest-cost restarts go on;
-    `patience` > 0 stops the stage after that many steps without a 0.1 % gain."""
+    `patience` > 0 stops the stage after that many steps without a 0.1 % gain;
+    `prune_after` > 0 goes on with the `keep` best restarts alone after that many steps."""
 
     steps: int
     n_model: int
@@ -604,6 +662,10 @@ class _Stage:
     keep: int
     lr: float
     patience: int = 0
+    prune_after: int = 0
+
+    def prune(self) -> tuple[int, int] | None:
+        return (self.prune_after, self.keep) if self.prune_after else None
 
 
 # Stage tables of the default preset (measured in benchmarks/warp_bench.py; profile and
@@ -613,8 +675,8 @@ _WARM = (_Stage(40, 1000, 1000, 1, 5e-3, 10),)
 # noise of point subsamples) or on sparser model samples (whose nearest-neighbour cost
 # rewards a shrunken shape), fits ended short of the lowest cost a warm start from the
 # true shape reaches (shape accuracy in benchmarks/README.md).
-_UPRIGHT_FINE = _Stage(40, 1500, 1000, 1, 5e-3)
-_SE3_FINE = _Stage(40, 1500, 1000, 1, 3e-3)
+_UPRIGHT_FINE = _Stage(40, 1500, 1000, 1, 5e-3, prune_after=15)
+_SE3_FINE = _Stage(40, 1500, 1000, 1, 3e-3, prune_after=15)
 # Round models, or the cheaper search (labelling): few yaws need a full polish.
 _UPRIGHT_NARROW = (
     _Stage(20, 200, 200, 4, 2e-2),
@@ -630,10 +692,11 @@ _UPRIGHT_WIDE = (
     _UPRIGHT_FINE,
 )
 # Upright, when the cloud shows which way its handle points (`_cloud_turn`): that yaw
-# is one more start, always carried to the last stage, beside a coarser sweep.
+# alone is fitted. With a sweep of yaws beside it and the lowest cost choosing, a
+# barely seen handle was lost now and then (benchmarks/README.md, fit speed).
 _UPRIGHT_CUED = (
-    _Stage(20, 150, 150, 4, 2e-2),
-    _Stage(20, 300, 300, 2, 1e-2),
+    _Stage(20, 150, 150, 1, 2e-2),
+    _Stage(20, 300, 300, 1, 1e-2),
     _UPRIGHT_FINE,
 )
 _SE3_NARROW = (
@@ -649,9 +712,12 @@ _SE3_WIDE = (
     _Stage(25, 500, 500, 3, 5e-3),
     _SE3_FINE,
 )
-# the polish of the SE(3) winner's turns about its up axis (`_turns_about_up`)
-_TURNS = _SE3_FINE
-# canonical points of the cost that ranks restarts between stages (all observed points)
+# Restarts are ranked between stages on `_RANK_POINTS` canonical and all observed
+# points, or, in the narrow search, on this many times the stage's points per step: as
+# good a ranking of round shapes, for a fraction of the nearest neighbours; a mug's
+# handle, a few per cent of the points, needs the full sample (benchmarks/README.md,
+# fit speed).
+_RANK_SCALE = 4
 _RANK_POINTS = 2000
 
 
@@ -669,26 +735,38 @@ def _schedule(cfg: FitConfig, upright: bool, wide: bool) -> tuple[_Stage, ...]:
 def _scaled(st: _Stage, effort: float) -> _Stage:
     """`st` with its steps and points per step scaled by `effort` (restarts kept)."""
     n = lambda x, least: max(least, round(x * effort))  # noqa: E731
-    return replace(st, steps=n(st.steps, 3), n_model=n(st.n_model, 50), n_obs=n(st.n_obs, 50))
+    return replace(
+        st,
+        steps=n(st.steps, 3),
+        n_model=n(st.n_model, 50),
+        n_obs=n(st.n_obs, 50),
+        prune_after=n(st.prune_after, 1) if st.prune_after else 0,
+    )
 
 
 def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     """Successive halving over restarts with coarse-to-fine samples; early stop at the end."""
     # round (yaw-symmetric) models and coarse fits, which only rank models, search narrow
     wide = cfg.wide_search and cfg.polish and not prob.round_xy
-    stages, protect = _schedule(cfg, upright, wide), None
+    stages = _schedule(cfg, upright, wide)
     if upright and wide and cfg.init is None:
         turn = _cloud_turn(prob, prob.R_up.double().cpu().numpy(), np.zeros(3))
         if turn is not None:
             cue = prob.R_up @ rot_z(torch.tensor(turn, dtype=torch.float32, device=prob.dev))
-            R0 = torch.cat([cue[None], R0[::2]])
-            stages, protect = _UPRIGHT_CUED, 0
+            R0, stages = cue[None], _UPRIGHT_CUED
     p = _init_params(prob, R0, cfg, upright, cfg.init)
     start = p.select(torch.arange(p.v.shape[0], device=prob.dev)) if cfg.init is not None else None
     if cfg.effort != 1.0:
         stages = tuple(_scaled(st, cfg.effort) for st in stages)
-    for st in stages:
-        _run_adam(
+    # an asymmetric model's SE(3) search also tries the best restart's turns about its own
+    # up axis in the last stage (`_turned`)
+    turns = wide and not upright and cfg.init is None
+    for i, st in enumerate(stages):
+        if turns and i == len(stages) - 1:
+            q = _turned(prob, p)  # p is in rank order: restart 0 is the best
+            if q is not None:
+                p = _cat(p, q)
+        p = _run_adam(
             prob,
             p,
             cfg,
@@ -700,23 +778,14 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
             False,
             free_tilt=True,
             patience=st.patience,
+            prune=st.prune(),
         )
         if p.v.shape[0] > st.keep:
-            n = min(prob.n, _RANK_POINTS)
-            with torch.no_grad():
-                idx = torch.randint(0, prob.n, (n,), generator=gen).to(prob.dev)
-                c = _objective(prob, p, idx, prob.obs, cfg, False)
-            order = torch.argsort(c)[: st.keep]
-            if protect is not None:
-                if not bool((order == protect).any()):
-                    order[-1] = protect
-                protect = int((order == protect).nonzero()[0])
-            p = p.select(order)
+            pts = 0 if wide else _RANK_SCALE * st.n_model
+            p = p.select(torch.argsort(_rank_cost(prob, p, cfg, gen, pts))[: st.keep])
     if p.v.shape[0] > 1:
         c = _full_cost(prob, p, cfg, False)
         p = p.select(torch.argsort(c)[:1])
-    if wide and not upright and cfg.init is None and cfg.polish:
-        p = _turns_about_up(prob, p, cfg, gen)
     # a warm start never ends worse than it began (Adam on point subsamples can drift a
     # converged fit up by a few per cent of its full cost)
     if start is not None and float(_full_cost(prob, start, cfg, False)[0]) < float(
@@ -726,11 +795,11 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     return p
 
 
-def _turns_about_up(prob: _Problem, p: _Params, cfg: FitConfig, gen) -> _Params:
-    """The SE(3) winner and its turns about its own up axis (object z, through the model's
-    centroid), each polished; the lowest full cost wins. The turn is the one that points
-    the model's handle where the cloud's sticks out (`_cloud_turn`; none when they already
-    agree within 20 degrees), or, if the cloud shows none, 90, 180 and 270 degrees.
+def _turned(prob: _Problem, p: _Params) -> _Params | None:
+    """Turns of restart 0 of `p` about its own up axis (object z, through the model's
+    centroid): the one that points the model's handle where the cloud's sticks out
+    (`_cloud_turn`; None when they already agree within 20 degrees), or, if the cloud
+    shows none, 90, 180 and 270 degrees.
 
     A mug seen from an arbitrary side is a near-solid of revolution plus a handle on a
     few per cent of the points: the SE(3) search can settle with the body right and the
@@ -742,24 +811,35 @@ def _turns_about_up(prob: _Problem, p: _Params, cfg: FitConfig, gen) -> _Params:
         R = prob.rotations(p)[0]
         turn = _cloud_turn(prob, R.double().cpu().numpy(), p.t[0].double().cpu().numpy())
         if turn is None:
-            angles = torch.arange(4, device=prob.dev) * (math.pi / 2)
+            angles = torch.arange(1, 4, device=prob.dev) * (math.pi / 2)
         else:
             turn = math.remainder(turn, 2 * math.pi)
             if abs(turn) < math.radians(20.0):
-                return p
-            angles = torch.tensor([0.0, turn], device=prob.dev)
+                return None
+            angles = torch.tensor([turn], device=prob.dev)
         k = len(angles)
         c = prob.object_points(p, None)[0].mean(0)
         Rt = R @ rot_z(angles)  # (k,3,3)
         q = p.select(torch.zeros(k, dtype=torch.long, device=prob.dev))
         q.r6 = Rt[:, :2, :].clone()
-        q.t = p.t.expand(k, 3) + (R @ c)[None] - Rt @ c
-    st = _scaled(_TURNS, cfg.effort)
-    _run_adam(prob, q, cfg, st.steps, st.n_model, st.n_obs, st.lr, gen, False, True, st.patience)
-    cost = _full_cost(prob, q, cfg, False)
-    best = q.select(torch.argsort(cost)[:1])
-    # polishing on point subsamples can drift a converged fit up: keep the winner then
-    return best if float(cost.min()) < float(_full_cost(prob, p, cfg, False)[0]) else p
+        q.t = p.t[:1].expand(k, 3) + (R @ c)[None] - Rt @ c
+    return q
+
+
+def _cat(a: _Params, b: _Params) -> _Params:
+    """The restarts of `a`, then those of `b`."""
+
+    def f(x: torch.Tensor | None, y: torch.Tensor | None) -> torch.Tensor | None:
+        return None if x is None or y is None else torch.cat([x.detach(), y.detach()])
+
+    return _Params(
+        torch.cat([a.v, b.v]).detach(),
+        torch.cat([a.s, b.s]).detach(),
+        torch.cat([a.t, b.t]).detach(),
+        f(a.r6, b.r6),
+        f(a.yaw, b.yaw),
+        f(a.tilt, b.tilt),
+    )
 
 
 def _result(model, prob, p, cfg, paper, origin, seconds) -> ShapeFit:

@@ -118,6 +118,7 @@ def fit(
 
       iw warp fit mug cloud.xyz --preset paper --points-out completed.ply
     """
+    from pipeline.run import configure_threads
     from warp.cloud_io import load_cloud, save_cloud
     from warp.errors import WarpError
     from warp.fit import PRESETS, FitConfig, fit_shape
@@ -136,6 +137,7 @@ def fit(
     if len(pts) < 10:
         raise WarpError(f"{cloud}: only {len(pts)} points (need >= 10)")
     cfg = FitConfig(preset=preset, upright=upright, up=up, camera=camera, device=device, seed=seed)
+    configure_threads()  # as `iw process` does: one thread unless OMP_NUM_THREADS says
     result = fit_shape(m, pts, cfg)
     if points_out is not None:
         save_cloud(points_out, result.points)

@@ -55,7 +55,14 @@ def test_learn_info_fit(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_fit_json_and_outputs(model_file, cloud_file, tmp_path, capsys):
+def test_fit_json_and_outputs(model_file, cloud_file, tmp_path, capsys, monkeypatch):
+    import torch
+
+    # one torch thread, as `iw process` runs (the default of one per core spins on
+    # shared cores); restored afterwards for the other tests
+    monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
     mesh_out, pts_out = tmp_path / "fit.obj", tmp_path / "fit.ply"
     rc = main(
         [
@@ -73,7 +80,9 @@ def test_fit_json_and_outputs(model_file, cloud_file, tmp_path, capsys):
             "1",
         ]
     )
-    assert rc == 0
+    threads = torch.get_num_threads()
+    torch.set_num_threads(before)
+    assert rc == 0 and threads == 1
     obj = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert set(obj) == {"category", "cost", "confidence", "latent", "scale", "pose", "seconds"}
     assert obj["category"] == "mug" and len(obj["scale"]) == 3

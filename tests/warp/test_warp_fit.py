@@ -213,8 +213,9 @@ def test_round_models_fit_one_scale_for_x_and_y(posed_view):
 
 @pytest.mark.slow
 def test_turns_about_up_bring_back_a_handle_turned_away(small_mug_model, mug_meshes, posed_view):
-    """The end of an SE(3) fit (`_turns_about_up`): started from the right body with the
-    handle turned 180 degrees about the mug's axis, it comes back to the right side."""
+    """The last stage of an SE(3) fit also polishes the best restart's turns about its up
+    axis (`_turned`): started from the right body with the handle turned 180 degrees
+    about the mug's axis, the pruned last stage comes back to the right side."""
     import torch
 
     from warp import fit as F
@@ -238,10 +239,71 @@ def test_turns_about_up_bring_back_a_handle_turned_away(small_mug_model, mug_mes
     init = replace(good, T_world_object=T0)
     R0 = torch.as_tensor(T0[None, :3, :3], dtype=torch.float32)
     p = F._init_params(prob, R0, replace(cfg, init=init), False, init)
-    turned = F._turns_about_up(prob, p, cfg, torch.Generator().manual_seed(0))
-    R = prob.rotations(turned)[0].double().numpy()
+    q = F._turned(prob, p)
+    assert q is not None and q.v.shape[0] in (1, 3)  # the cloud's cue, or 90/180/270
+    st, gen = F._SE3_FINE, torch.Generator().manual_seed(0)
+    both = F._cat(p, q)
+    out = F._run_adam(
+        prob, both, cfg, st.steps, st.n_model, st.n_obs, st.lr, gen, False, True, 0, st.prune()
+    )
+    assert out.v.shape[0] == 1
+    R = prob.rotations(out)[0].double().numpy()
     assert angle(R, T[:3, :3]) < 15.0
     assert angle(T0[:3, :3], T[:3, :3]) > 150.0  # it started wrong
+    if q.v.shape[0] == 1:  # the cloud showed its handle: the fit now agrees with it
+        assert F._turned(prob, out) is None
+
+
+def test_pruned_restarts_keep_their_adam_moments():
+    """`_select_adam`: the restarts that go on after a prune keep their own rows of
+    Adam's moments and its step count, so their optimisation goes on unchanged."""
+    import torch
+
+    from warp import fit as F
+
+    x = torch.arange(12.0).reshape(3, 4).requires_grad_(True)
+    opt = torch.optim.Adam([x], lr=0.1, fused=True)
+    for _ in range(3):
+        opt.zero_grad()
+        (x**2 * torch.tensor([[1.0], [2.0], [3.0]])).sum().backward()
+        opt.step()
+    rows = torch.tensor([2, 0])
+    y = x.detach()[rows].clone().requires_grad_(True)
+    new = F._select_adam(opt, [x], [y], rows, 0.1)
+    old, got = opt.state[x], new.state[y]
+    assert torch.equal(got["exp_avg"], old["exp_avg"][rows])
+    assert torch.equal(got["exp_avg_sq"], old["exp_avg_sq"][rows])
+    assert float(got["step"]) == float(old["step"]) == 3.0
+    # one more step moves the kept rows as it moves them in the whole batch
+    w = torch.tensor([[1.0], [2.0], [3.0]])
+    whole = x.detach().clone().requires_grad_(True)
+    whole_opt = F._select_adam(opt, [x], [whole], torch.arange(3), 0.1)
+    for v, o, weight in ((y, new, w[rows]), (whole, whole_opt, w)):
+        o.zero_grad()
+        (v**2 * weight).sum().backward()
+        o.step()
+    assert torch.allclose(y.detach(), whole.detach()[rows])
+
+
+def test_pruned_last_stage_ends_with_one_restart(small_mug_model):
+    """`_run_adam(prune=(after, keep))` goes on with `keep` restarts after `after` steps."""
+    import torch
+
+    from warp import fit as F
+
+    rng = np.random.default_rng(0)
+    pts = (small_mug_model.warp_points()[rng.choice(small_mug_model.n_points, 800)]).astype(
+        np.float32
+    )
+    obs = pts - pts.mean(0)
+    cfg = FitConfig(seed=0)
+    prob = F._Problem(small_mug_model, obs, cfg, None)
+    gen = torch.Generator().manual_seed(0)
+    R0 = F._start_rotations(cfg, False, None, False, gen)[:5]
+    p = F._init_params(prob, R0, cfg, False, None)
+    out = F._run_adam(prob, p, cfg, 6, 200, 200, 1e-2, gen, False, True, 0, (3, 2))
+    assert out.v.shape[0] == 2 and out.r6 is not None and out.r6.shape == (2, 2, 3)
+    assert bool(torch.isfinite(F._full_cost(prob, out, cfg, False)).all())
 
 
 @pytest.mark.parametrize("yaw", [-0.3, -1.2, -2.0])  # handle in view of the camera
@@ -272,7 +334,8 @@ def test_radial_direction_finds_a_seen_handle(mug_meshes, posed_view, yaw):
 
 def test_round_models_start_from_fewer_yaws():
     """Upright starts: 16 yaws for shapes with a handle, 4 for solids of revolution, 12
-    for the paper preset, whatever the model."""
+    for the paper preset, whatever the model; SE(3): 12 up directions with 6 yaws each,
+    2 for solids of revolution."""
     import torch
 
     from warp.fit import _start_rotations
@@ -282,3 +345,5 @@ def test_round_models_start_from_fewer_yaws():
     assert _start_rotations(FitConfig(), True, R_up, False, gen).shape == (16, 3, 3)
     assert _start_rotations(FitConfig(), True, R_up, False, gen, round_xy=True).shape[0] == 4
     assert _start_rotations(FitConfig(), True, R_up, True, gen, round_xy=True).shape[0] == 12
+    assert _start_rotations(FitConfig(), False, None, False, gen).shape == (72, 3, 3)
+    assert _start_rotations(FitConfig(), False, None, False, gen, round_xy=True).shape[0] == 24
