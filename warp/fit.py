@@ -713,10 +713,11 @@ _SE3_WIDE = (
     _SE3_FINE,
 )
 # Restarts are ranked between stages on `_RANK_POINTS` canonical and all observed
-# points, or, in the narrow search, on this many times the stage's points per step: as
-# good a ranking of round shapes, for a fraction of the nearest neighbours; a mug's
-# handle, a few per cent of the points, needs the full sample (benchmarks/README.md,
-# fit speed).
+# points, or, in a polished narrow search (round models), on this many times the
+# stage's points per step: as good a ranking of round shapes, for a fraction of the
+# nearest neighbours. A mug's handle, a few per cent of the points, needs the full
+# sample (benchmarks/README.md, fit speed), and so do the labelling fits
+# (`polish=False`), whose costs compare models.
 _RANK_SCALE = 4
 _RANK_POINTS = 2000
 
@@ -781,7 +782,7 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
             prune=st.prune(),
         )
         if p.v.shape[0] > st.keep:
-            pts = 0 if wide else _RANK_SCALE * st.n_model
+            pts = _RANK_SCALE * st.n_model if cfg.polish and not wide else 0
             p = p.select(torch.argsort(_rank_cost(prob, p, cfg, gen, pts))[: st.keep])
     if p.v.shape[0] > 1:
         c = _full_cost(prob, p, cfg, False)
