@@ -3,6 +3,8 @@
 RANSAC table plane → DBSCAN clusters of the points above it (inside the table's outline)
 → touching objects split by colour (DBSCAN over position + Lab colour; a part must stand
 on the table and have an object's size, and parts stacked over one footprint stay one)
+and where their footprint on the table is two blobs joined by a neck (a watershed of the
+footprint's distance to its edge)
 → clusters that do not reach down to the table kept where the table under them is hidden
 by something nearer (an object behind another) or joined to the object whose footprint
 they lie over → each cluster projected back to an image mask → a label: the shipped
@@ -57,7 +59,11 @@ class ClusterParams:
     min_points: int = 10
     assign_radius: float = 0.015  # pixels join the nearest cluster point within this
     hole_gap_px: int = 6  # clusters meeting across depth holes this wide (pixels) ...
-    hole_gap_m: float = 0.03  # ... and this close in 3-D are one object
+    hole_gap_m: float = 0.03  # ... and this close in 3-D are one object if (`_merge_through_holes`)
+    hole_piece_points: int = 600  # the smaller has fewer points (a piece: joins its nearest only),
+    hole_touch_m: float = 0.01  # or they come this close,
+    hole_overlap: float = 0.3  # or this share of one's footprint lies inside the other's,
+    hole_blob_gain: float = 1.25  # or together they are one blob this much deeper (`_one_blob`)
     min_cluster_points: int = 60  # after voxels
     min_object_height: float = 0.02
     min_object_extent: float = 0.03
@@ -82,6 +88,10 @@ class ClusterParams:
     split_max_base: float = 0.04  # a part's lowest point is this close to the table
     split_min_contrast: float = 23.0  # parts whose mean colours differ less are one object
     split_lightness_weight: float = 0.5  # of L in that contrast: shading changes lightness
+    split_neck: bool = True  # split clusters whose footprint is two blobs (`_split_by_neck`)
+    neck_cell: float = 0.005  # footprint grid, metres
+    neck_min_radius: float = 0.02  # a blob's widest point is at least this far from its edge
+    neck_ratio: float = 0.5  # blobs joined by a neck under this share of the smaller's depth: two
 
 
 @dataclass(frozen=True)
@@ -179,11 +189,13 @@ def find_clusters(
     order = np.argsort(pixel_label, kind="stable")
     bounds = np.searchsorted(pixel_label[order], [big, big + 1])
     groups = [order[bounds[0][i] : bounds[1][i]] for i in range(len(big))]
-    groups = _merge_through_holes(groups, pix, pts, frame.depth, params)
+    local = transform_points(T_table_world, pts, np.float32)
+    groups = _merge_through_holes(groups, pix, pts, local, frame.depth, params)
     if params.split_colour:
         lab = _lab_image(frame.color).reshape(-1, 3)[pix]
-        local = transform_points(T_table_world, pts, np.float32)
         groups = [part for g in groups for part in _split_by_colour(g, local, lab, params)]
+    if params.split_neck:
+        groups = [part for g in groups for part in _split_by_neck(g, local, params)]
     H, W = frame.depth.shape
     groups = _attach_raised(groups, pts, T_table_world, frame, params)
     out = []
@@ -353,15 +365,107 @@ def _split_by_colour(
     return parts if len(parts) > 1 else [group]
 
 
+def _footprint(xy: np.ndarray, cell: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The 2-D points `xy` on a `cell` grid: each point's cell, the occupied cells (gaps
+    of one cell closed, holes filled: a bowl's rim seen without its floor is a disc) and
+    each cell's distance to the footprint's edge (metres)."""
+    from scipy import ndimage
+
+    ij = np.floor((xy - xy.min(axis=0)) / cell).astype(np.int64) + 2
+    occ = np.zeros(tuple(ij.max(axis=0) + 3), dtype=bool)
+    occ[ij[:, 0], ij[:, 1]] = True
+    occ = ndimage.binary_fill_holes(ndimage.binary_closing(occ, np.ones((3, 3), bool)))
+    return ij, occ, ndimage.distance_transform_edt(occ) * cell
+
+
+def _footprint_blobs(xy: np.ndarray, params: ClusterParams) -> np.ndarray | None:
+    """Which blob of their footprint on the table each 2-D point `xy` lies in, or None
+    when no part of the footprint is `neck_min_radius` from its edge (a thin thing).
+
+    The footprint (`_footprint`, a `neck_cell` grid) is cut by a watershed of its distance
+    to the edge from every local maximum at least `neck_min_radius` deep. Two blobs are one when the
+    widest point of the boundary between them is over `neck_ratio` of the smaller blob's
+    depth (so a neck, as where two round objects touch, keeps them apart).
+    """
+    from scipy import ndimage
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from skimage.segmentation import watershed
+
+    ij, occ, dist = _footprint(xy, params.neck_cell)
+    peaks = (dist == ndimage.maximum_filter(dist, size=5)) & (dist >= params.neck_min_radius)
+    markers, n = ndimage.label(peaks, np.ones((3, 3), bool))
+    if n == 0:
+        return None
+    depth = np.asarray(ndimage.maximum(dist, markers, np.arange(1, n + 1)))
+    region = watershed(-dist, markers, mask=occ)
+    # cells the flood cannot reach (a detached speck) go to the nearest region
+    _, (ni, nj) = ndimage.distance_transform_edt(region == 0, return_indices=True)
+    region = region[ni, nj]
+    # widest point of each boundary: the smaller distance across a 4-neighbour pair
+    saddle = np.zeros((n + 1, n + 1))
+    for a, b, da, db in (
+        (region[1:], region[:-1], dist[1:], dist[:-1]),
+        (region[:, 1:], region[:, :-1], dist[:, 1:], dist[:, :-1]),
+    ):
+        edge = (a != b) & (a > 0) & (b > 0)
+        np.maximum.at(saddle, (a[edge], b[edge]), np.minimum(da[edge], db[edge]))
+    saddle = np.maximum(saddle, saddle.T)[1:, 1:]
+    joined = saddle > params.neck_ratio * np.minimum.outer(depth, depth)
+    _, blob = connected_components(coo_matrix(joined), directed=False)
+    return blob[region[ij[:, 0], ij[:, 1]] - 1]
+
+
+def _split_by_neck(group: np.ndarray, local: np.ndarray, params: ClusterParams) -> list[np.ndarray]:
+    """The cluster `group` (indices into `local`, table-frame points) split where its
+    footprint is two or more blobs joined by a narrow neck (`_footprint_blobs`): touching
+    objects of one colour. Each part must be an object of its own (`_plausible_part`),
+    else the cluster stays whole. One part: `[group]`.
+    """
+    blob = _footprint_blobs(local[group, :2].astype(np.float64), params)
+    if blob is None:
+        return [group]
+    parts = [group[blob == k] for k in np.unique(blob)]
+    if len(parts) < 2 or not all(_plausible_part(local[p], params) for p in parts):
+        return [group]
+    return parts
+
+
+def _one_blob(a: np.ndarray, b: np.ndarray, params: ClusterParams) -> bool:
+    """Whether the 2-D footprints `a` and `b` are halves of one: together they make one
+    blob with no neck, much deeper (`hole_blob_gain`) than either alone (the front wall
+    and the inside of a bowl, cut apart at the rim, against a bottle beside a box)."""
+    ab = np.concatenate([a, b]).astype(np.float64)
+    blob = _footprint_blobs(ab, params)
+    if blob is None or np.any(blob != blob[0]):
+        return False
+    alone = max(float(_footprint(x.astype(np.float64), params.neck_cell)[2].max()) for x in (a, b))
+    return float(_footprint(ab, params.neck_cell)[2].max()) >= params.hole_blob_gain * alone
+
+
+def _pieces_overlap(a: np.ndarray, b: np.ndarray, share: float) -> bool:
+    """Whether at least `share` of either 2-D footprint lies inside the other's hull."""
+    return max(_footprint_overlap(a, b), _footprint_overlap(b, a)) >= share
+
+
 def _merge_through_holes(
-    groups: list[np.ndarray], pix: np.ndarray, pts: np.ndarray, depth: np.ndarray, params
+    groups: list[np.ndarray],
+    pix: np.ndarray,
+    pts: np.ndarray,
+    local: np.ndarray,
+    depth: np.ndarray,
+    params: ClusterParams,
 ) -> list[np.ndarray]:
     """Merge clusters whose image regions meet across pixels without depth.
 
     Seen from above at an angle, the thin rim of a bowl, mug or box often loses its
     depth (edge dropouts), which cuts the outside of the wall off from the inside.
     Two clusters are one object when, in the image, they are separated only by such
-    holes (within `hole_gap_px`) and their 3-D points come within `hole_gap_m`.
+    holes (within `hole_gap_px`), their 3-D points come within `hole_gap_m`, and either
+    the smaller is a piece (under `hole_piece_points`; it joins only its nearest
+    neighbour) or they come within `hole_touch_m` or their footprints overlap
+    (`hole_overlap`) or make one blob (`_one_blob`): two objects side by side with a
+    dropout between them stay two.
     """
     import cv2
 
@@ -386,6 +490,7 @@ def _merge_through_holes(
         grown = cv2.dilate(masks[i], kernel).astype(bool) & (holes | masks[i].astype(bool))
         grown = cv2.dilate(grown.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
         tree = None
+        near = []  # (closest distance, j) of the larger clusters met across holes
         for j in range(i):
             if root(i) == root(j) or not np.any(grown & masks[j].astype(bool)):
                 continue
@@ -393,6 +498,17 @@ def _merge_through_holes(
                 tree = cKDTree(pts[groups[i]])
             d = tree.query(pts[groups[j]], k=1, distance_upper_bound=params.hole_gap_m)[0]
             if np.isfinite(d).any():
+                near.append((float(np.min(d)), j))
+        piece = len(groups[i]) < params.hole_piece_points
+        if piece:
+            near = sorted(near)[:1]  # a piece joins one object, never bridges two
+        for d_min, j in near:
+            if (
+                piece
+                or d_min <= params.hole_touch_m
+                or _pieces_overlap(local[groups[i], :2], local[groups[j], :2], params.hole_overlap)
+                or _one_blob(local[groups[i], :2], local[groups[j], :2], params)
+            ):
                 parent[root(i)] = root(j)
     merged: dict[int, list[np.ndarray]] = {}
     for i, g in enumerate(groups):

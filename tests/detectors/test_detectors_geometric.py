@@ -179,3 +179,83 @@ def test_an_object_behind_another_with_its_base_hidden_is_found(tabletop_frame):
     assert max(_iou(c.mask, truth) for c in clusters) > 0.8
     no_test = dataclasses.replace(ClusterParams(), min_hidden_depth=1.0)
     assert all(_iou(c.mask, truth) < 0.5 for c in find_clusters(frame, table, no_test))
+
+
+def _two_cylinders(make_frame, gap: float):
+    """Two tub-sized cylinders of one colour side by side, `gap` metres apart."""
+    import trimesh
+
+    meshes = []
+    for k, x in enumerate((-0.065 - gap / 2, 0.065 + gap / 2)):
+        m = trimesh.creation.cylinder(radius=0.065, height=0.07)
+        m.apply_translation((x, 0.0, 0.035))
+        meshes.append((f"can_{k}", "mug", m))
+    return make_frame(meshes=meshes)
+
+
+def _best_ious(frame, clusters) -> list[float]:
+    gt = frame.ground_truth
+    return [
+        max(_iou(c.mask, gt.instance_mask == k) for c in clusters)
+        for k in range(1, len(gt.ids) + 1)
+    ]
+
+
+def test_touching_round_objects_of_one_colour_are_split_at_the_neck(tabletop_frame):
+    """Two touching cylinders of one colour are one depth cluster; their footprint on
+    the table is two discs joined by a neck, cut there (`split_neck`)."""
+    import dataclasses
+
+    from detectors.geometric import ClusterParams
+
+    frame = _two_cylinders(tabletop_frame, gap=0.0)
+    table = find_table(frame, seed=0)
+    assert table is not None
+    clusters = find_clusters(frame, table)
+    assert len(clusters) == 2
+    assert min(_best_ious(frame, clusters)) > 0.8
+    no_neck = dataclasses.replace(ClusterParams(), split_neck=False)
+    assert len(find_clusters(frame, table, no_neck)) == 1
+
+
+def test_objects_side_by_side_across_a_dropout_stay_two(tabletop_frame):
+    """Depth lost between two objects 1.5 cm apart joins them in the image, but their
+    footprints neither touch nor overlap: they stay two, without the neck split's help.
+    The older rule (any pieces within 3 cm across holes are one object) merged them."""
+    import dataclasses
+
+    from detectors.geometric import ClusterParams
+
+    frame = _two_cylinders(tabletop_frame, gap=0.015)
+    inst = frame.ground_truth.instance_mask
+    ys, xs = np.nonzero(inst > 0)
+    left_edge = xs[inst[ys, xs] == 1].max()
+    right_edge = xs[inst[ys, xs] == 2].min()
+    frame.depth[ys.min() : ys.max() + 1, left_edge + 1 : right_edge] = 0.0  # the table between
+    table = find_table(frame, seed=0)
+    assert table is not None
+    no_neck = dataclasses.replace(ClusterParams(), split_neck=False)
+    clusters = find_clusters(frame, table, no_neck)
+    assert len(clusters) == 2
+    assert min(_best_ious(frame, clusters)) > 0.7
+    old = dataclasses.replace(no_neck, hole_touch_m=0.03)
+    assert len(find_clusters(frame, table, old)) == 1
+
+
+def test_an_object_cut_by_a_dropout_stays_one(tabletop_frame):
+    """A stripe of missing depth across a box cuts it in two clusters that touch across
+    the hole: they are one object again."""
+    import trimesh
+
+    box = trimesh.creation.box((0.12, 0.08, 0.1))
+    box.apply_translation((0.0, 0.0, 0.05))
+    frame = tabletop_frame(meshes=[("box_a", "box", box)])
+    inst = frame.ground_truth.instance_mask
+    xs = np.nonzero(inst == 1)[1]
+    mid = int(np.median(xs))
+    frame.depth[:, mid - 2 : mid + 2] = 0.0
+    table = find_table(frame, seed=0)
+    assert table is not None
+    clusters = find_clusters(frame, table)
+    assert len(clusters) == 1
+    assert _best_ious(frame, clusters)[0] > 0.8

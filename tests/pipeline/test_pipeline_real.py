@@ -38,7 +38,6 @@ FRAMES = sorted(LABELS)
 MIN_IOU = 0.3
 # (frame, object index in the labels) the default detector still labels wrong
 WRONG_TODAY: dict[tuple[str, int], str] = {
-    ("000001", 1): "dark mug: most of its depth is missing, the rest looks like no category",
     ("000007", 1): "pink cup seen from 17 degrees up: as likely a can or a bottle",
 }
 
