@@ -401,6 +401,12 @@ def main() -> None:
         default=FitConfig.two_sided_weight,
         help="FitConfig.two_sided_weight for the default preset's fits",
     )
+    ap.add_argument(
+        "--area-weighting",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="FitConfig.area_weighting for the default preset's fits (auto: round models)",
+    )
     ap.add_argument("--learn-meshes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
@@ -470,6 +476,9 @@ def main() -> None:
                         seed=args.seed,
                         device=args.device,
                         two_sided_weight=args.two_sided,
+                        area_weighting={"auto": None, "on": True, "off": False}[
+                            args.area_weighting
+                        ],
                     )
                     fit = fit_shape(model, pts, cfg)
                     r = {

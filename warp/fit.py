@@ -77,6 +77,12 @@ class FitConfig:
     # observed point, at this weight; 0 = off (measured in benchmarks/README.md, shape
     # accuracy).
     two_sided_weight: float = 0.0
+    # Default preset: weight each observed point by the surface it stands for
+    # (warp/fit_density.py), so grazing sides count as much as the side facing the
+    # camera; None takes the model's metadata["round"] (solids of revolution, whose radius
+    # the grazing sides set; mugs fit worse with it: benchmarks/README.md, shape
+    # accuracy). `ShapeFit.cost` stays unweighted, comparable across models.
+    area_weighting: bool | None = None
     latent_prior: float = 1e-6  # default preset: m^2 per unit of (v / sigma)^2
     max_points: int = 3000  # observed points kept (seeded subsample) in the default preset
     # Default preset: False stops before the final fine stage. For comparing several
@@ -166,6 +172,8 @@ class _Problem:
         self.n = self.canon.shape[0]
         self.D = self.comps.shape[0]
         self.free: FreeSpaces | None = None
+        # (M,) weights of the observed points in the search's Chamfer, None = even
+        self.obs_w: torch.Tensor | None = None
         self.fixed_scale: torch.Tensor | None = None
         self.round_xy = bool(
             model.metadata.get("round", False) if cfg.round_xy is None else cfg.round_xy
@@ -249,15 +257,19 @@ def _nn_obs_sqdist(pts: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
     return ((pts - obs[j].reshape(pts.shape)) ** 2).sum(-1)
 
 
-def _objective(prob: _Problem, p: _Params, idx, obs, cfg: FitConfig, paper: bool) -> torch.Tensor:
-    """(B,) cost of each restart on model sample `idx` and observed sample `obs`."""
+def _objective(
+    prob: _Problem, p: _Params, idx, obs, cfg: FitConfig, paper: bool, obs_w=None
+) -> torch.Tensor:
+    """(B,) cost of each restart on model sample `idx` and observed sample `obs`, whose
+    Chamfer terms `obs_w` (M,) weighs (None = evenly)."""
     obj, pts = prob.world_points(p, idx)
     if paper:
         chamfer = _nn_sqdist(obs, pts).clamp_min(0).sqrt().mean(1)
         prior = 1e-2 * (obj * obj).sum(-1).max(1).values
         return chamfer + prior
     d2 = _nn_sqdist(obs, pts)
-    cost = d2.mean(1) + 1e-2 * 1e-2 * (obj * obj).sum(-1).max(1).values
+    near_obs = d2.mean(1) if obs_w is None else (d2 * obs_w).sum(1) / obs_w.sum()
+    cost = near_obs + 1e-2 * 1e-2 * (obj * obj).sum(-1).max(1).values
     if prob.free is not None:
         pen = prob.free.penalty(pts)
         cost = cost + cfg.visibility_weight * (pen * pen).mean(1)
@@ -283,14 +295,13 @@ def _run_adam(prob, p, cfg, steps, n_model, n_obs, lr, gen, paper, free_tilt, pa
     m_obs = prob.obs.shape[0]
     for _ in range(steps):
         idx = torch.randint(0, prob.n, (n_model,), generator=gen).to(prob.dev)
-        if n_obs is None or n_obs >= m_obs:
-            obs = prob.obs
-        else:
-            obs = prob.obs.index_select(
-                0, torch.randperm(m_obs, generator=gen)[:n_obs].to(prob.dev)
-            )
+        obs, w = prob.obs, prob.obs_w
+        if n_obs is not None and n_obs < m_obs:
+            sel = torch.randperm(m_obs, generator=gen)[:n_obs].to(prob.dev)
+            obs = obs.index_select(0, sel)
+            w = None if w is None else w.index_select(0, sel)
         opt.zero_grad(set_to_none=True)
-        loss = _objective(prob, p, idx, obs, cfg, paper)
+        loss = _objective(prob, p, idx, obs, cfg, paper, w)
         loss.sum().backward()
         opt.step()
         if patience:
@@ -305,13 +316,17 @@ def _run_adam(prob, p, cfg, steps, n_model, n_obs, lr, gen, paper, free_tilt, pa
         x.requires_grad_(False)
 
 
-def _full_cost(prob: _Problem, p: _Params, cfg: FitConfig, paper: bool) -> torch.Tensor:
-    """(B,) objective with every canonical point (final ranking), chunked over restarts."""
+def _full_cost(
+    prob: _Problem, p: _Params, cfg: FitConfig, paper: bool, weighted: bool = True
+) -> torch.Tensor:
+    """(B,) objective with every canonical point (final ranking), chunked over restarts;
+    `weighted=False` leaves the observed points' weights out (the reported cost)."""
     out = []
+    w = prob.obs_w if weighted else None
     with torch.no_grad():
         for b in range(p.v.shape[0]):
             sub = p.select(torch.tensor([b], device=prob.dev))
-            out.append(_objective(prob, sub, None, prob.obs, cfg, paper))
+            out.append(_objective(prob, sub, None, prob.obs, cfg, paper, w))
     return torch.cat(out)
 
 
@@ -521,6 +536,13 @@ def _setup(model: CategoryModel, points: np.ndarray, cfg: FitConfig):
                 f"warm start has a {np.asarray(init.latent).shape} latent, model has {model.n_components}"
             )
     prob = _Problem(model, obs, cfg, R_up)
+    weigh = cfg.area_weighting
+    if weigh is None:
+        weigh = bool(model.metadata.get("round", False))
+    if weigh and not paper:
+        from warp.fit_density import area_weights
+
+        prob.obs_w = torch.as_tensor(area_weights(obs), device=prob.dev)
     if cams is not None and seen_by is not None:
         from warp.fit_visibility import FreeSpaces, build_free_space
 
@@ -705,7 +727,7 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
             n = min(prob.n, _RANK_POINTS)
             with torch.no_grad():
                 idx = torch.randint(0, prob.n, (n,), generator=gen).to(prob.dev)
-                c = _objective(prob, p, idx, prob.obs, cfg, False)
+                c = _objective(prob, p, idx, prob.obs, cfg, False, prob.obs_w)
             order = torch.argsort(c)[: st.keep]
             if protect is not None:
                 if not bool((order == protect).any()):
@@ -766,7 +788,7 @@ def _result(model, prob, p, cfg, paper, origin, seconds) -> ShapeFit:
     from scipy.spatial import cKDTree
 
     with torch.no_grad():
-        cost = float(_full_cost(prob, p, cfg, paper)[0])
+        cost = float(_full_cost(prob, p, cfg, paper, weighted=False)[0])
         obj, world = prob.world_points(p, None)
         R = prob.rotations(p)[0].double().cpu().numpy()
         s = prob.scales(p)[0].cpu().numpy()
