@@ -44,6 +44,10 @@ class LearnConfig:
     # or "exhaustive" (Alg. 3, every candidate CPD-warped onto every other; 12 warps for 4
     # meshes). Model floors of both: benchmarks/README.md, "Canonical choice".
     canonical_selection: str = "chamfer"
+    # The canonical's own (zero) displacement joins the PCA's samples: n meshes span an
+    # (n - 1)-dimensional latent space that holds the canonical itself, not only the
+    # (n - 2)-dimensional span of the n - 1 warps (benchmarks/README.md, shape accuracy).
+    include_canonical: bool = True
     device: str = "cpu"
 
 
@@ -235,6 +239,8 @@ def learn_category(
         disps.append((warped - canon).reshape(-1))
     from sklearn.decomposition import PCA
 
+    if cfg.include_canonical:
+        disps.append(np.zeros_like(disps[0]))
     X = np.stack(disps)
     d = min(n_components, X.shape[0])
     pca = PCA(n_components=d, svd_solver="full", random_state=seed).fit(X)
