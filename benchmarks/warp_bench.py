@@ -165,7 +165,17 @@ def complete_fit(model, dense, up, seed: int, device: str = "cpu"):
     return fit_shape(model, dense[pick], FitConfig(up=up, seed=seed, device=device))
 
 
-def model_floor(meshes, files, cat: str, selections, folds: int, views: int, seed: int, device):
+def model_floor(
+    meshes,
+    files,
+    cat: str,
+    selections,
+    folds: int,
+    views: int,
+    seed: int,
+    device,
+    include_canonical: bool = LearnConfig.include_canonical,
+):
     """Per-fit rows of the model floor (mm) for each canonical selection, leave-one-out:
     learn from the other meshes, fit `views` upright poses of the held-out mesh's complete
     surface. A selection that picks the same canonical as an earlier one reuses its model
@@ -181,7 +191,7 @@ def model_floor(meshes, files, cat: str, selections, folds: int, views: int, see
         by_index: dict[int, list[float]] = {}
         for sel in selections:
             t0 = time.perf_counter()
-            cfg = LearnConfig(canonical_selection=sel)
+            cfg = LearnConfig(canonical_selection=sel, include_canonical=include_canonical)
             model = learn_category(train, category=cat, seed=seed, progress=False, config=cfg)
             learn_s = time.perf_counter() - t0
             ci = int(model.metadata["canonical_index"])
@@ -222,7 +232,15 @@ def model_floor_main(args) -> None:
         files = sorted((args.meshes / cat).glob("*.obj"))
         meshes = [realistic(load_training_mesh(f, up="y"), cat) for f in files]
         rows = model_floor(
-            meshes, files, cat, selections, args.folds, args.clouds, args.seed, args.device
+            meshes,
+            files,
+            cat,
+            selections,
+            args.folds,
+            args.clouds,
+            args.seed,
+            args.device,
+            args.include_canonical == "on",
         )
         result["per_fit"] += rows
         result["categories"][cat] = {
@@ -407,6 +425,12 @@ def main() -> None:
         default="auto",
         help="FitConfig.area_weighting for the default preset's fits (auto: round models)",
     )
+    ap.add_argument(
+        "--include-canonical",
+        choices=("on", "off"),
+        default="on" if LearnConfig.include_canonical else "off",
+        help="LearnConfig.include_canonical for the leave-one-out models",
+    )
     ap.add_argument("--learn-meshes", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument(
@@ -451,7 +475,13 @@ def main() -> None:
         for k in range(min(args.folds, len(meshes))):
             train = [m for i, m in enumerate(meshes) if i != k]
             t0 = time.perf_counter()
-            model = learn_category(train, category=cat, seed=args.seed, progress=False)
+            model = learn_category(
+                train,
+                category=cat,
+                seed=args.seed,
+                progress=False,
+                config=LearnConfig(include_canonical=args.include_canonical == "on"),
+            )
             learn_s.append(time.perf_counter() - t0)
             # solids of revolution fitted as the shipped models are: one x/y scale, and
             # the cheaper yaw search (warp.build_models.ROUND)
