@@ -160,9 +160,11 @@ SURFACE_POINTS = 20000
 
 def complete_fit(model, dense, up, seed: int, device: str = "cpu"):
     """The model fitted to COMPLETE_POINTS of the complete true surface `dense` (no
-    camera, up prior `up`): what its latent space and pose reach at best."""
+    camera, up prior `up`): what its latent space and pose reach at best. An even
+    sample needs no area weights (they would only add the sample's noise)."""
     pick = np.random.default_rng(seed).choice(len(dense), COMPLETE_POINTS, replace=False)
-    return fit_shape(model, dense[pick], FitConfig(up=up, seed=seed, device=device))
+    cfg = FitConfig(up=up, seed=seed, device=device, area_weighting=False)
+    return fit_shape(model, dense[pick], cfg)
 
 
 def model_floor(
