@@ -4,9 +4,9 @@ A depth camera samples a surface evenly in its image, not on the surface: a side
 at a grazing angle gets a few points per square centimetre where the side facing the
 camera gets many. An unweighted one-sided Chamfer then follows the front, and a solid of
 revolution can shrink its radius and move towards the camera while the few grazing
-points pay little (bottle fits 4-7 mm too thin). Weighting each observed point by the
-area around it (its squared distance to the k-th nearest observed point) counts the
-seen surface evenly (benchmarks/README.md, shape accuracy).
+points pay little (the benchmark's bottles came out too thin). Weighting each observed
+point by the area around it (its squared distance to the k-th nearest observed point)
+counts the seen surface evenly (benchmarks/README.md, shape accuracy).
 """
 
 from __future__ import annotations
