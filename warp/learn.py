@@ -46,8 +46,9 @@ class LearnConfig:
     canonical_selection: str = "chamfer"
     # The canonical's own (zero) displacement joins the PCA's samples: n meshes span an
     # (n - 1)-dimensional latent space that holds the canonical itself, not only the
-    # (n - 2)-dimensional span of the n - 1 warps (benchmarks/README.md, shape accuracy).
-    include_canonical: bool = True
+    # (n - 2)-dimensional span of the n - 1 warps. Off: a lower model floor, but mixed
+    # fits (benchmarks/README.md, shape accuracy).
+    include_canonical: bool = False
     device: str = "cpu"
 
 

@@ -18,7 +18,7 @@ def test_learned_model_layout(small_mug_model, mug_meshes):
     if len(verts) == m.n_vertices:  # not decimated: rows are the mesh vertices
         assert np.allclose(m.canonical_points[: m.n_vertices], verts)
     assert m.n_points == m.n_vertices + 2000
-    assert 1 <= m.n_components <= 3  # 3 warps and the canonical's zero displacement
+    assert 1 <= m.n_components <= 3  # 3 warps (4 meshes, one canonical)
     assert m.faces.max() < m.n_vertices
     assert len(m.metadata["training"]) == 4
 
@@ -87,8 +87,7 @@ def test_learning_on_shapenet_mugs(shared_data):
     for m in meshes:  # ~10 cm mugs, Z up, on the ground
         assert 0.05 < m.extents[2] < 0.15 and abs(m.bounds[0, 2]) < 1e-9
     model = learn_category(meshes, category="mug", names=[str(f) for f in files], progress=False)
-    # 4 warps and the canonical's own zero displacement, centred: rank 4
-    assert model.n_components == len(files) - 1
+    assert model.n_components == len(files) - 2  # 4 warps, centred: rank 3
     assert model.metadata["training"][0]["sha256_16"]
     # The mean warp moves the canonical towards the others.
     ci = model.metadata["canonical_index"]
@@ -134,16 +133,16 @@ def test_exhaustive_selection_passes_over_the_odd_one_out():
 
 
 def test_the_canonical_joins_the_latent_space(mug_meshes):
-    """With `include_canonical` (the default) n meshes give n - 1 components and some
-    latent reproduces the canonical itself; without, the n - 1 warps give n - 2."""
+    """With `include_canonical` n meshes give n - 1 components and some latent
+    reproduces the canonical itself; without (the default), the n - 1 warps give n - 2."""
     from dataclasses import replace
 
-    with_c = learn_category(mug_meshes[:4], category="mug", seed=0, progress=False, config=TINY)
+    cfg = replace(TINY, include_canonical=True)
+    with_c = learn_category(mug_meshes[:4], category="mug", seed=0, progress=False, config=cfg)
     assert with_c.n_components == 3
     mean = with_c.pca_mean.astype(np.float64)
     comps = with_c.pca_components.astype(np.float64)
     v = np.linalg.lstsq(comps.T, -mean, rcond=None)[0]  # latent of the zero displacement
     assert np.abs(with_c.warp_points(v.astype(np.float32)) - with_c.canonical_points).max() < 1e-4
-    cfg = replace(TINY, include_canonical=False)
-    without = learn_category(mug_meshes[:4], category="mug", seed=0, progress=False, config=cfg)
+    without = learn_category(mug_meshes[:4], category="mug", seed=0, progress=False, config=TINY)
     assert without.n_components == 2
