@@ -130,3 +130,19 @@ def test_exhaustive_selection_passes_over_the_odd_one_out():
     with pytest.raises(WarpError, match="canonical selection"):
         bad = dataclasses.replace(TINY, canonical_selection="median")
         learn_category(meshes, category="can", progress=False, config=bad)
+
+
+def test_the_canonical_joins_the_latent_space(mug_meshes):
+    """With `include_canonical` n meshes give n - 1 components and some latent
+    reproduces the canonical itself; without (the default), the n - 1 warps give n - 2."""
+    from dataclasses import replace
+
+    cfg = replace(TINY, include_canonical=True)
+    with_c = learn_category(mug_meshes[:4], category="mug", seed=0, progress=False, config=cfg)
+    assert with_c.n_components == 3
+    mean = with_c.pca_mean.astype(np.float64)
+    comps = with_c.pca_components.astype(np.float64)
+    v = np.linalg.lstsq(comps.T, -mean, rcond=None)[0]  # latent of the zero displacement
+    assert np.abs(with_c.warp_points(v.astype(np.float32)) - with_c.canonical_points).max() < 1e-4
+    without = learn_category(mug_meshes[:4], category="mug", seed=0, progress=False, config=TINY)
+    assert without.n_components == 2
