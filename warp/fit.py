@@ -784,13 +784,12 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     if cfg.effort != 1.0:
         stages = tuple(_scaled(st, cfg.effort) for st in stages)
     # an asymmetric model's SE(3) search also tries the best restart's turns about its own
-    # up axis in the last stage (`_turned`)
+    # up axis (`_turned`) and its upside-down pose (`_flipped`) in the last stage
     turns = wide and not upright and cfg.init is None
     for i, st in enumerate(stages):
         if turns and i == len(stages) - 1:
             q = _turned(prob, p)  # p is in rank order: restart 0 is the best
-            if q is not None:
-                p = _cat(p, q)
+            p = _cat(p, _flipped(prob, p)) if q is None else _cat(_cat(p, q), _flipped(prob, p))
         p = _run_adam(
             prob,
             p,
@@ -848,6 +847,28 @@ def _turned(prob: _Problem, p: _Params) -> _Params | None:
         q = p.select(torch.zeros(k, dtype=torch.long, device=prob.dev))
         q.r6 = Rt[:, :2, :].clone()
         q.t = p.t[:1].expand(k, 3) + (R @ c)[None] - Rt @ c
+    return q
+
+
+def _flipped(prob: _Problem, p: _Params) -> _Params:
+    """Restart 0 of `p` upside down: a half-turn about the horizontal axis through the
+    model's centroid along its handle's bearing (`_model_bearing`; object x without
+    one), so the body's up points the other way and the handle stays where it was.
+
+    A mug seen from an arbitrary side shows a short open cylinder whose two ends look
+    alike from many views: the SE(3) search settled upside down on 2 of 10 arbitrary
+    mugs (benchmarks/README.md, shape accuracy), and no turn about the up axis undoes
+    that."""
+    with torch.no_grad():
+        R = prob.rotations(p)[0]
+        own = _model_bearing(prob.canon.cpu().numpy())
+        ax = (1.0, 0.0) if own is None else (float(own[0]), float(own[1]))
+        half = torch.tensor([[ax[0] * math.pi, ax[1] * math.pi, 0.0]], device=prob.dev)
+        Rf = R @ axis_angle_to_matrix(half)[0]
+        c = prob.object_points(p, None)[0].mean(0)
+        q = p.select(torch.zeros(1, dtype=torch.long, device=prob.dev))
+        q.r6 = Rf[None, :2, :].clone()
+        q.t = p.t[:1] + (R @ c - Rf @ c)[None]
     return q
 
 

@@ -254,6 +254,78 @@ def test_turns_about_up_bring_back_a_handle_turned_away(small_mug_model, mug_mes
         assert F._turned(prob, out) is None
 
 
+def test_flipped_turns_the_best_restart_upside_down_about_its_handle(small_mug_model):
+    """`_flipped`: restart 0 alone, its up axis reversed, its handle's bearing and the
+    model's centroid where they were in the world."""
+    import torch
+
+    from warp import fit as F
+
+    cfg = FitConfig(seed=0)
+    obs = np.zeros((10, 3), dtype=np.float32)
+    prob = F._Problem(small_mug_model, obs, cfg, None)
+    gen = torch.Generator().manual_seed(0)
+    R0 = F._start_rotations(cfg, False, None, False, gen)[:3]
+    p = F._init_params(prob, R0, cfg, False, None)
+    p.t = torch.tensor([[0.1, -0.2, 0.3], [0.0, 0.0, 0.0], [1.0, 1.0, 1.0]])
+    q = F._flipped(prob, p)
+    assert q.v.shape[0] == 1 and torch.equal(q.v[0], p.v[0]) and torch.equal(q.s[0], p.s[0])
+    R, Rf = prob.rotations(p)[0], prob.rotations(q)[0]
+    assert torch.allclose(Rf[:, 2], -R[:, 2], atol=1e-5)  # up points the other way
+    own = F._model_bearing(prob.canon.numpy())
+    h = torch.tensor([own[0], own[1], 0.0], dtype=torch.float32)
+    assert torch.allclose(Rf @ h, R @ h, atol=1e-5)  # the handle stays on its side
+    _, a = prob.world_points(p.select(torch.tensor([0])), None)
+    _, b = prob.world_points(q, None)
+    assert torch.allclose(a[0].mean(0), b[0].mean(0), atol=1e-5)
+
+
+@pytest.mark.slow
+def test_flipped_candidate_rights_an_upside_down_mug(small_mug_model, mug_meshes, posed_view):
+    """The last stage of an SE(3) fit also polishes the best restart upside down
+    (`_flipped`): started from the right fit turned upside down, the last stage alone
+    stays upside down, and with the flipped candidate beside it comes back upright."""
+    import torch
+
+    from warp import fit as F
+    from warp.fit_visibility import build_free_space
+
+    posed, T, cam, pts = posed_view(mug_meshes[4], yaw=0.7)
+    cfg = FitConfig(camera=cam, seed=0)
+    good = fit_shape(small_mug_model, pts, cfg)
+    up = T[:3, 2]
+    assert _up_err(good.T_world_object[:3, :3], up) < 10.0
+    origin = pts.mean(0)
+    obs = (pts - origin).astype(np.float32)
+    prob = F._Problem(small_mug_model, obs, cfg, None)
+    prob.free = build_free_space(obs, cam - origin)
+    down = np.diag([1.0, -1.0, -1.0, 1.0])  # 180 deg about the object's x
+    T0 = good.T_world_object @ down
+    T0[:3, 3] -= origin
+    init = replace(good, T_world_object=T0)
+    R0 = torch.as_tensor(T0[None, :3, :3], dtype=torch.float32)
+    p = F._init_params(prob, R0, replace(cfg, init=init), False, init)
+    assert _up_err(T0[:3, :3], up) > 170.0  # it starts upside down
+    st = F._SE3_FINE
+
+    def last_stage(q):
+        gen = torch.Generator().manual_seed(0)
+        out = F._run_adam(
+            prob, q, cfg, st.steps, st.n_model, st.n_obs, st.lr, gen, False, True, 0, st.prune()
+        )
+        assert out.v.shape[0] == 1
+        return prob.rotations(out)[0].double().numpy()
+
+    assert _up_err(last_stage(p), up) > 90.0  # polishing alone does not right it
+    assert _up_err(last_stage(F._cat(p, F._flipped(prob, p))), up) < 10.0
+
+
+def _up_err(R, up) -> float:
+    """Degrees between a frame's z axis and the true up."""
+    c = float(np.dot(np.asarray(R)[:, 2], up))
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
 def test_pruned_restarts_keep_their_adam_moments():
     """`_select_adam`: the restarts that go on after a prune keep their own rows of
     Adam's moments and its step count, so their optimisation goes on unchanged."""
