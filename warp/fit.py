@@ -856,9 +856,9 @@ def _flipped(prob: _Problem, p: _Params) -> _Params:
     one), so the body's up points the other way and the handle stays where it was.
 
     A mug seen from an arbitrary side shows a short open cylinder whose two ends look
-    alike from many views: the SE(3) search settled upside down on 2 of 10 arbitrary
-    mugs (benchmarks/README.md, shape accuracy), and no turn about the up axis undoes
-    that."""
+    alike from many views, so the SE(3) search can settle upside down, which no turn
+    about the up axis undoes (benchmarks/README.md, flip candidate). Its own turns are
+    not added: they changed no fit there."""
     with torch.no_grad():
         R = prob.rotations(p)[0]
         own = _model_bearing(prob.canon.cpu().numpy())
