@@ -295,7 +295,7 @@ def render_scene(
         d = handle_direction(mesh)
         world_d = T[:2, :2] @ d
         yaws.append(yaw_of(world_d))
-        seen.append(_handle_seen(mesh, d, T, pose, K, inst == k + 1, clean, rng))
+        seen.append(_handle_seen(mesh, d, T, pose, K, inst == k + 1, clean, depth > 0, rng))
     truth = SceneTruth(
         labels=tuple(label for label, _, _ in items),
         kinds=tuple(kind for _, kind, _ in items),
@@ -314,8 +314,9 @@ def _blobs(rng: np.random.Generator, shape: tuple[int, int], share: float) -> np
     return field < np.quantile(field, share)
 
 
-def _handle_seen(mesh, d, T, pose, K, pix, clean, rng) -> float:
-    """Share of a mug's handle surface points (beyond the body) that the camera sees."""
+def _handle_seen(mesh, d, T, pose, K, pix, clean, kept, rng) -> float:
+    """Share of a mug's handle surface points (beyond the body) that the camera sees: in
+    view, not hidden (`clean` depth) and with depth left after the dropouts (`kept`)."""
     pts, _ = trimesh.sample.sample_surface(mesh, 3000, seed=int(rng.integers(1 << 30)))
     xy = pts[:, :2] - np.median(pts[:, :2], axis=0)
     along = xy @ d
@@ -332,5 +333,5 @@ def _handle_seen(mesh, d, T, pose, K, pix, clean, rng) -> float:
     H, W = clean.shape
     ok = (u >= 0) & (u < W) & (v >= 0) & (v < H) & (z > 0)
     vis = np.zeros(len(w), bool)
-    vis[ok] = pix[v[ok], u[ok]] & (np.abs(clean[v[ok], u[ok]] - z[ok]) < 0.01)
+    vis[ok] = pix[v[ok], u[ok]] & kept[v[ok], u[ok]] & (np.abs(clean[v[ok], u[ok]] - z[ok]) < 0.01)
     return float(vis.mean())

@@ -84,6 +84,18 @@ def test_main_cluster_picks_the_biggest():
     assert len(got) == 300 and np.abs(got.mean(axis=0)).max() < 0.01
 
 
+def test_main_cluster_keeps_pieces_within_join():
+    """A piece 2 cm from the body (a handle cut off by dropouts) stays with `join` 3 cm;
+    one 50 cm away does not."""
+    rng = np.random.default_rng(3)
+    body = rng.normal(0, 0.005, (300, 3))
+    piece = rng.normal(0, 0.002, (40, 3)) + [0.035, 0.0, 0.0]
+    far = rng.normal(0.5, 0.005, (100, 3))
+    pts = np.concatenate([body, piece, far]).astype(np.float32)
+    assert len(main_cluster(pts, 0.01, 5)) == 300
+    assert len(main_cluster(pts, 0.01, 5, join=0.03)) == 340
+
+
 def test_voxel_downsample_one_point_per_voxel():
     rng = np.random.default_rng(4)
     pts = rng.uniform(0, 0.1, (20000, 3)).astype(np.float32)

@@ -113,14 +113,20 @@ def dbscan_labels(points: np.ndarray, eps: float, min_points: int) -> np.ndarray
     return DBSCAN(eps=eps, min_samples=min_points).fit_predict(points).astype(np.int64)
 
 
-def main_cluster(points: np.ndarray, eps: float, min_points: int) -> np.ndarray:
-    """The points of the largest DBSCAN cluster (empty when all points are noise)."""
+def main_cluster(points: np.ndarray, eps: float, min_points: int, join: float = 0.0) -> np.ndarray:
+    """The points of the largest DBSCAN cluster and of the clusters within `join` of it
+    (empty when all points are noise)."""
     labels = dbscan_labels(points, eps, min_points)
     kept = labels[labels >= 0]
     if len(kept) == 0:
         return points[:0]
     biggest = np.bincount(kept).argmax()
-    return points[labels == biggest]
+    keep = labels == biggest
+    if join > 0.0 and np.any(~keep & (labels >= 0)):
+        d = cKDTree(points[keep]).query(points, distance_upper_bound=join)[0]
+        near = np.unique(labels[np.isfinite(d) & (labels >= 0)])
+        keep = np.isin(labels, near)
+    return points[keep]
 
 
 def voxel_downsample(points: np.ndarray, voxel: float) -> np.ndarray:
@@ -156,7 +162,7 @@ def clean_object_cloud(
     # downsampled cloud is what the fit sees anyway.
     pts = voxel_downsample(pts, config.voxel)
     pts = pts[statistical_outliers(pts, config.outlier_neighbors, config.outlier_std)]
-    pts = main_cluster(pts, config.dbscan_eps, config.dbscan_min_points)
+    pts = main_cluster(pts, config.dbscan_eps, config.dbscan_min_points, config.dbscan_join)
     return thin(pts, config.max_points, seed)
 
 

@@ -19,6 +19,7 @@ class CloudConfig:
     outlier_std: float = 2.0
     dbscan_eps: float = 0.012
     dbscan_min_points: int = 8
+    dbscan_join: float = 0.0  # clusters this close to the largest stay too (0: only the largest)
     voxel: float = 0.004
     table_margin: float = 0.006  # points lower than this above the table are table points
     min_points: int = 30  # fewer cleaned points than this: the object cannot be fitted
