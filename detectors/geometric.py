@@ -186,16 +186,11 @@ def find_clusters(
     near = np.isfinite(dist)
     pixel_label = np.full(len(pts), -1, dtype=np.int64)
     pixel_label[near] = labels[nearest[near]]
-    # Clusters too small to be objects join the merge as pieces (a mug's handle, cut off
-    # its body by edge dropouts, is one); those that join no object are dropped.
-    every = np.nonzero(counts > 0)[0]
     order = np.argsort(pixel_label, kind="stable")
-    bounds = np.searchsorted(pixel_label[order], [every, every + 1])
-    groups = [order[bounds[0][i] : bounds[1][i]] for i in range(len(every))]
+    bounds = np.searchsorted(pixel_label[order], [big, big + 1])
+    groups = [order[bounds[0][i] : bounds[1][i]] for i in range(len(big))]
     local = transform_points(T_table_world, pts, np.float32)
     groups = _merge_through_holes(groups, pix, pts, local, frame.depth, params)
-    of_object = np.isin(pixel_label, big)
-    groups = [g for g in groups if of_object[g].any()]
     if params.split_colour:
         lab = _lab_image(frame.color).reshape(-1, 3)[pix]
         groups = [part for g in groups for part in _split_by_colour(g, local, lab, params)]
@@ -668,8 +663,8 @@ class GeometricDetector:
         cfg = self._fit_config(table, camera, seed, wide_search=d.label == "mug")
         t0 = time.perf_counter()
         if d.label == "mug":
-            # the pieces the clustering joined across depth holes stay in the fit's cloud
-            # (a handle cut from its body by edge dropouts); the labeller saw the body
+            # the cluster's pieces within `hole_gap_m` of its largest stay in the fit's
+            # cloud (a handle cut from its body by edge dropouts); the label is the body's
             join = replace(self.cloud, dbscan_join=self.params.hole_gap_m)
             pts = clean_object_cloud(cl.points, table, join, seed=seed)
         try:

@@ -259,26 +259,3 @@ def test_an_object_cut_by_a_dropout_stays_one(tabletop_frame):
     clusters = find_clusters(frame, table)
     assert len(clusters) == 1
     assert _best_ious(frame, clusters)[0] > 0.8
-
-
-def test_a_handle_cut_off_by_edge_dropouts_joins_its_body(tabletop_frame):
-    """A mug's handle whose join to the body lost its depth is a cluster too small to be
-    an object; it joins the body across the hole instead of being dropped."""
-    import cv2
-    import trimesh
-
-    body = trimesh.creation.cylinder(radius=0.04, height=0.1)
-    body.apply_translation((0.0, 0.0, 0.05))
-    handle = trimesh.creation.box((0.015, 0.01, 0.04))
-    handle.apply_translation((0.0475, 0.0, 0.05))
-    frame = tabletop_frame(meshes=[("mug_body", "mug", body), ("mug_handle", "mug", handle)])
-    inst = frame.ground_truth.instance_mask
-    near_handle = cv2.dilate((inst == 2).astype(np.uint8), np.ones((7, 7), np.uint8)) > 0
-    frame.depth[near_handle & (inst != 2)] = 0.0  # the edge dropout around the handle
-    table = find_table(frame, seed=0)
-    assert table is not None
-    clusters = find_clusters(frame, table)
-    assert len(clusters) == 1
-    handle_px = (inst == 2) & (frame.depth > 0)
-    assert handle_px.sum() > 20
-    assert (clusters[0].mask & handle_px).sum() >= 0.9 * handle_px.sum()
