@@ -662,6 +662,11 @@ class GeometricDetector:
         # error 25 -> 11 deg; benchmarks/README.md, detection); others stay narrow
         cfg = self._fit_config(table, camera, seed, wide_search=d.label == "mug")
         t0 = time.perf_counter()
+        if d.label == "mug":
+            # the cluster's pieces within `hole_gap_m` of its largest stay in the fit's
+            # cloud (a handle cut from its body by edge dropouts); the label is the body's
+            join = replace(self.cloud, dbscan_join=self.params.hole_gap_m)
+            pts = clean_object_cloud(cl.points, table, join, seed=seed)
         try:
             fit = fit_shape(self._model(d.label), pts, cfg)
         except Exception:  # the fit stage refits and records the reason
