@@ -2,7 +2,7 @@
 
 Two inputs: a 640x480 synthetic tabletop with 5 procedural objects (the project's own
 renderer, seeded), and real RealSense frames (`--real DIR`, default
-`../shared/data/real_rgbd/tabletop` when present). Targets: <= 5 s per frame with 5
+`../shared/data/real_rgbd/tabletop` when present). Targets: <= 3 s per frame with 5
 objects on 2 CPU cores, <= 2 GB peak. Results go to `benchmarks/results/pipeline.json`.
 
     python -m benchmarks.pipeline_bench [--frames 3] [--real DIR] [--no-grasps] [--json FILE]
@@ -103,9 +103,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--json", type=Path, default=REPO / "benchmarks" / "results" / "pipeline.json")
     args = ap.parse_args(argv)
 
+    import torch
+
     from pipeline.config import GraspSettings, RunConfig
     from recordings import open_recording
 
+    load_start = list(os.getloadavg())
     config = RunConfig(seed=args.seed, grasps=GraspSettings(enabled=not args.no_grasps))
     runs = [
         run(synthetic_frames(args.frames, args.seed), config, "synthetic 640x480, 5 objects", True)
@@ -122,9 +125,11 @@ def main(argv: list[str] | None = None) -> int:
             "cpus": os.cpu_count(),
             "python": platform.python_version(),
             "platform": platform.platform(),
-            "note": "shared 2-core machine while others worked; timings are noisy",
+            "load_average_start": load_start,
+            "load_average_end": list(os.getloadavg()),
+            "torch_threads": torch.get_num_threads(),
         },
-        "targets": {"seconds_per_frame_5_objects": 5.0, "peak_memory_mb": 2048},
+        "targets": {"seconds_per_frame_5_objects": 3.0, "peak_memory_mb": 2048},
         "grasps": not args.no_grasps,
         "runs": runs,
         "peak_memory_mb": round(peak_rss_mb(), 1),
