@@ -303,7 +303,6 @@ def _run_adam(
     # fused: one kernel for every parameter (the per-tensor loop cost ~2 ms a step on CPU)
     opt = torch.optim.Adam(params, lr=lr, fused=True)
     best, stall = math.inf, 0
-    m_obs = prob.obs.shape[0]
     for step in range(steps):
         if prune is not None and step == prune[0] and p.v.shape[0] > prune[1]:
             for x in params:
@@ -314,11 +313,7 @@ def _run_adam(
             opt = _select_adam(opt, params, kept, order, lr)
             params, best, stall = kept, math.inf, 0
         idx = torch.randint(0, prob.n, (n_model,), generator=gen).to(prob.dev)
-        obs, w = prob.obs, prob.obs_w
-        if n_obs is not None and n_obs < m_obs:
-            sel = torch.randperm(m_obs, generator=gen)[:n_obs].to(prob.dev)
-            obs = obs.index_select(0, sel)
-            w = None if w is None else w.index_select(0, sel)
+        obs, w = _obs_sample(prob, n_obs, gen)
         opt.zero_grad(set_to_none=True)
         loss = _objective(prob, p, idx, obs, cfg, paper, w)
         loss.sum().backward()
@@ -356,15 +351,21 @@ def _rank_cost(prob: _Problem, p: _Params, cfg: FitConfig, gen, points: int = 0)
     and all observed points): how restarts are ranked between and within stages."""
     points = 0 if points >= _RANK_POINTS else points
     n = min(prob.n, points or _RANK_POINTS)
-    m = prob.obs.shape[0]
     with torch.no_grad():
         idx = torch.randint(0, prob.n, (n,), generator=gen).to(prob.dev)
-        obs, w = prob.obs, prob.obs_w
-        if points and points < m:
-            sel = torch.randperm(m, generator=gen)[:points].to(prob.dev)
-            obs = obs.index_select(0, sel)
-            w = None if w is None else w.index_select(0, sel)
+        obs, w = _obs_sample(prob, points or None, gen)
         return _objective(prob, p, idx, obs, cfg, False, w)
+
+
+def _obs_sample(prob: _Problem, n: int | None, gen) -> tuple[torch.Tensor, torch.Tensor | None]:
+    """`n` observed points drawn without replacement and their weights (all of them when
+    `n` is None or not fewer than the cloud)."""
+    obs, w = prob.obs, prob.obs_w
+    if n is not None and n < obs.shape[0]:
+        sel = torch.randperm(obs.shape[0], generator=gen)[:n].to(prob.dev)
+        obs = obs.index_select(0, sel)
+        w = None if w is None else w.index_select(0, sel)
+    return obs, w
 
 
 def _full_cost(
@@ -789,7 +790,7 @@ def _fit_default(prob, R0, cfg, upright, gen) -> _Params:
     for i, st in enumerate(stages):
         if turns and i == len(stages) - 1:
             q = _turned(prob, p)  # p is in rank order: restart 0 is the best
-            p = _cat(p, _flipped(prob, p)) if q is None else _cat(_cat(p, q), _flipped(prob, p))
+            p = _cat(p, *(x for x in (q, _flipped(prob, p)) if x is not None))
         p = _run_adam(
             prob,
             p,
@@ -841,13 +842,7 @@ def _turned(prob: _Problem, p: _Params) -> _Params | None:
             if abs(turn) < math.radians(20.0):
                 return None
             angles = torch.tensor([turn], device=prob.dev)
-        k = len(angles)
-        c = prob.object_points(p, None)[0].mean(0)
-        Rt = R @ rot_z(angles)  # (k,3,3)
-        q = p.select(torch.zeros(k, dtype=torch.long, device=prob.dev))
-        q.r6 = Rt[:, :2, :].clone()
-        q.t = p.t[:1].expand(k, 3) + (R @ c)[None] - Rt @ c
-    return q
+        return _rotated(prob, p, R @ rot_z(angles))
 
 
 def _flipped(prob: _Problem, p: _Params) -> _Params:
@@ -864,27 +859,36 @@ def _flipped(prob: _Problem, p: _Params) -> _Params:
         own = _model_bearing(prob.canon.cpu().numpy())
         ax = (1.0, 0.0) if own is None else (float(own[0]), float(own[1]))
         half = torch.tensor([[ax[0] * math.pi, ax[1] * math.pi, 0.0]], device=prob.dev)
-        Rf = R @ axis_angle_to_matrix(half)[0]
+        return _rotated(prob, p, R @ axis_angle_to_matrix(half))
+
+
+def _rotated(prob: _Problem, p: _Params, Rs: torch.Tensor) -> _Params:
+    """Copies of restart 0 of `p` with the rotations `Rs` (k,3,3), each moved so that the
+    model's centroid stays where it was."""
+    with torch.no_grad():
+        R = prob.rotations(p)[0]
         c = prob.object_points(p, None)[0].mean(0)
-        q = p.select(torch.zeros(1, dtype=torch.long, device=prob.dev))
-        q.r6 = Rf[None, :2, :].clone()
-        q.t = p.t[:1] + (R @ c - Rf @ c)[None]
+        q = p.select(torch.zeros(Rs.shape[0], dtype=torch.long, device=prob.dev))
+        q.r6 = Rs[:, :2, :].clone()
+        q.t = p.t[:1].expand(Rs.shape[0], 3) + (R @ c)[None] - Rs @ c
     return q
 
 
-def _cat(a: _Params, b: _Params) -> _Params:
-    """The restarts of `a`, then those of `b`."""
+def _cat(*ps: _Params) -> _Params:
+    """The restarts of each of `ps`, in order."""
 
-    def f(x: torch.Tensor | None, y: torch.Tensor | None) -> torch.Tensor | None:
-        return None if x is None or y is None else torch.cat([x.detach(), y.detach()])
+    def f(xs: list[torch.Tensor | None]) -> torch.Tensor | None:
+        if any(x is None for x in xs):
+            return None
+        return torch.cat([x.detach() for x in xs if x is not None])
 
     return _Params(
-        torch.cat([a.v, b.v]).detach(),
-        torch.cat([a.s, b.s]).detach(),
-        torch.cat([a.t, b.t]).detach(),
-        f(a.r6, b.r6),
-        f(a.yaw, b.yaw),
-        f(a.tilt, b.tilt),
+        torch.cat([q.v for q in ps]).detach(),
+        torch.cat([q.s for q in ps]).detach(),
+        torch.cat([q.t for q in ps]).detach(),
+        f([q.r6 for q in ps]),
+        f([q.yaw for q in ps]),
+        f([q.tilt for q in ps]),
     )
 
 
